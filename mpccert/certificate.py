@@ -1,0 +1,670 @@
+r"""The stability certificate of Theorem 3, as data that checks itself.
+
+:func:`certify` computes every quantity of the stability proof for a design
+(model, thrust margin, polytope, weights, horizon) and records one
+:class:`Check` per hypothesis or inequality of Theorems 1-3 and Lemma 4.  A
+hypothesis that fails is a failing check, not an exception:
+:meth:`Certificate.verify` recomputes every check from the stored matrices
+and raises only when asked to (``strict=True``).
+
+Quantities and their equations:
+
+=====================  =================================================
+``A_d, B_d``           eq. (DT system dynamics)
+``M_c``                eq. (Mc)
+``kappa``              eq. (kappa): :math:`\kappa B_d^\top M_c B_d \prec I`
+``K``                  eq. (smallgain): :math:`K = -\kappa B_d^\top M_c A_d`
+``M_q``                eq. (Mq)
+``rho_k``              eq. (R(k))
+``rho_star``           Lemma 4, eqs. (R*), (R star bound)
+``u_max``              :math:`\rho^*\cdot c` (Theorem 3; :math:`c = 1/\sqrt3` for the dodecahedron and the cube)
+``L_u``                Theorem 3: :math:`L_u u_{\max} > 1`
+``lam``                eq. (lambda eq)
+``theta``              eq. (theta)
+=====================  =================================================
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from ._validation import as_positive_int, as_scalar, as_square_psd
+from .constraints import RhoStar, rho_star
+from .errors import CertificateError, InvalidParameterError, NotMarginallyStableError, UncontrollableError
+from .layout import INPUT_DIM, STATE_DIM, to_block
+from .margin import HGammaCondition, ThrustMargin, hgamma_condition
+from .model import OuterLoopModel
+from .polytope import Polytope
+from .stability import (
+    DEFAULT_CIRCLE_TOL,
+    DEFAULT_NORMALITY_TOL,
+    Controllability,
+    MarginalStability,
+    McResult,
+    compute_mc,
+    controllability,
+    marginal_stability,
+    small_gain,
+)
+
+__all__ = ["Check", "Tolerances", "Certificate", "certify", "theta_bound", "lambda_value"]
+
+FloatArray = npt.NDArray[np.float64]
+Relation = Literal["<", "<=", ">", ">="]
+
+
+@dataclass(frozen=True)
+class Check:
+    """One hypothesis or inequality of the paper, evaluated for a design.
+
+    Attributes
+    ----------
+    name : str
+        What is checked, in words.
+    equation : str
+        Where it comes from in the paper (e.g. ``"eq. (kappa)"``).
+    value, bound : float
+        The two sides: the check is ``value <relation> bound``.
+    relation : {"<", "<=", ">", ">="}
+        Checks that a stored quantity equals its definition compare the
+        relative deviation with a tolerance (``"<="``).
+    holds : bool
+    margin : float
+        How much room is left, positive when the check holds
+        (``bound - value`` for ``<``/``<=``, ``value - bound`` for ``>``/``>=``).
+    """
+
+    name: str
+    equation: str
+    value: float
+    bound: float
+    relation: Relation
+    holds: bool
+    margin: float
+
+    @staticmethod
+    def compare(name: str, equation: str, value: float, relation: Relation, bound: float) -> "Check":
+        """Build a check from its two sides and relation."""
+        value, bound = float(value), float(bound)
+        holds = {
+            "<": value < bound,
+            "<=": value <= bound,
+            ">": value > bound,
+            ">=": value >= bound,
+        }[relation]
+        margin = value - bound if relation in (">", ">=") else bound - value
+        # NaN compares False: an undefined quantity is a check that fails.
+        return Check(name, equation, value, bound, relation, bool(holds), float(margin))
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict with keys name, equation, value, bound, relation, holds, margin."""
+        return {
+            "name": self.name,
+            "equation": self.equation,
+            "value": _num(self.value),
+            "bound": _num(self.bound),
+            "relation": self.relation,
+            "holds": self.holds,
+            "margin": _num(self.margin),
+        }
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Numerical tolerances of the checks, each with its reason.
+
+    Attributes
+    ----------
+    circle : float
+        Unit-circle band for marginal stability
+        (:data:`~mpccert.stability.DEFAULT_CIRCLE_TOL`).
+    normality : float
+        Relative departure from semisimplicity
+        (:data:`~mpccert.stability.DEFAULT_NORMALITY_TOL`).
+    controllability : float
+        Smallest admissible relative PBH margin (1e-10).
+    lyapunov : float
+        Relative residual allowed in eqs. (Mc) and (Mq) (1e-8: round-off
+        for the Lyapunov construction is about 1e-15, an SDP solution is
+        accurate to about 1e-9).
+    definition : float
+        Relative discrepancy allowed when a stored quantity is recomputed
+        from its definition (1e-9).
+    """
+
+    circle: float = DEFAULT_CIRCLE_TOL
+    normality: float = DEFAULT_NORMALITY_TOL
+    controllability: float = 1e-10
+    lyapunov: float = 1e-8
+    definition: float = 1e-9
+
+
+def _num(x: float) -> float | None:
+    """JSON has no NaN or infinity: an undefined number is written as null."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _jsonable(obj: Any) -> Any:
+    """Replace every non-finite float in a nest of dicts and lists by None."""
+    if isinstance(obj, float):
+        return _num(obj)
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def _sym_eig(M: FloatArray) -> FloatArray:
+    return np.linalg.eigvalsh(0.5 * (M + M.T))
+
+
+def _is_diagonal(M: FloatArray) -> bool:
+    return bool(np.all(M == np.diag(np.diag(M))))
+
+
+def theta_bound(Q: Any, R: Any, K: Any) -> float:
+    r"""The lower bound of :math:`\Theta` in eq. (theta).
+
+    .. math::
+
+        \lambda_{\max}(Q + \kappa^2 A_d^\top M_c B_d R B_d^\top M_c A_d)
+        = \lambda_{\max}(Q + K^\top R K).
+
+    The proof uses :math:`\mathrm{sat}(Kx)^\top R\,\mathrm{sat}(Kx) \le
+    (Kx)^\top R (Kx)`, which holds for a diagonal :math:`R \succ 0`
+    (saturation shrinks each component) but not in general.  For a
+    non-diagonal :math:`R` the bound used is
+    :math:`\lambda_{\max}(Q + \lambda_{\max}(R) K^\top K)`, which covers it.
+    """
+    Q = np.asarray(Q, dtype=np.float64)
+    R = np.asarray(R, dtype=np.float64)
+    K = np.asarray(K, dtype=np.float64)
+    if _is_diagonal(R):
+        return float(_sym_eig(Q + K.T @ R @ K)[-1])
+    return float(_sym_eig(Q + float(_sym_eig(R)[-1]) * K.T @ K)[-1])
+
+
+def lambda_value(kappa: float, L_u: float, A_d: Any, B_d: Any, M_q: Any, M_c: Any) -> float:
+    r"""Eq. (lambda eq): :math:`\lambda = 2\kappa L_u\sigma_{\max}(A_d^\top M_q B_d)/\sqrt{\lambda_{\min}(M_c)}`."""
+    A_d, B_d, M_q, M_c = (np.asarray(a, dtype=np.float64) for a in (A_d, B_d, M_q, M_c))
+    sigma = float(np.linalg.svd(A_d.T @ M_q @ B_d, compute_uv=False)[0])
+    lam_min = float(_sym_eig(M_c)[0])
+    if not lam_min > 0:
+        return math.nan  # M_c is not positive definite: eq. (lambda eq) is undefined
+    return 2.0 * kappa * L_u * sigma / math.sqrt(lam_min)
+
+
+@dataclass(frozen=True, eq=False)
+class Certificate:
+    r"""Every quantity of the stability proof for one design, and its checks.
+
+    Build it with :func:`certify`.  Arrays are read-only.
+
+    Attributes
+    ----------
+    model : OuterLoopModel
+    polytope : Polytope
+    Q, R : ndarray, (12, 12) and (3, 3)
+        Stage weights, block order.
+    horizon : int
+        Prediction horizon ``N``.
+    A_d, B_d : ndarray
+        Eq. (DT system dynamics).
+    M_c : (12, 12) ndarray
+        Eq. (Mc), normalised to :math:`\lambda_{\min}(M_c) = 1`.
+    mc : McResult
+        How ``M_c`` was obtained (method, residual, condition number, status).
+    kappa, kappa_sup, kappa_fraction : float
+        Eq. (kappa): :math:`\kappa = \text{kappa\_fraction}\cdot\kappa_{\sup}`,
+        :math:`\kappa_{\sup} = 1/\lambda_{\max}(B_d^\top M_c B_d)`.
+    K : (3, 12) ndarray
+        Eq. (smallgain).
+    M_q : (12, 12) ndarray
+        Eq. (Mq).
+    rho_k : (K+N,) ndarray
+        :math:`\rho(j)`, eq. (R(k)).
+    bounds : RhoStar
+        :math:`\tilde\rho^+_{\min}, \bar\rho^+_{\min}, \rho_{\min}, \rho^*` (Lemma 4).
+    hgamma : HGammaCondition
+        Eq. (h/gam cons).
+    cube_halfwidth : float
+        Half-width of the largest axis-aligned cube in the unit polytope.
+    u_max : float
+        Saturation level :math:`\rho^*\cdot\text{cube\_halfwidth}` (Theorem 3).
+    L_u, lu_factor : float
+        :math:`L_u = \text{lu\_factor}/u_{\max}`; Theorem 3 needs
+        :math:`L_u u_{\max} > 1`, so ``lu_factor > 1``.
+    lam : float
+        :math:`\lambda`, eq. (lambda eq).
+    theta, theta_min, theta_factor : float
+        :math:`\Theta = \text{theta\_factor}\cdot\Theta_{\min}`, with
+        :math:`\Theta_{\min}` the bound of eq. (theta).
+    marginal : MarginalStability
+    controllable : Controllability
+    checks : tuple of Check
+    tolerances : Tolerances
+    timings : dict
+        Wall time [s] of each stage.
+    """
+
+    model: OuterLoopModel
+    polytope: Polytope
+    Q: FloatArray
+    R: FloatArray
+    horizon: int
+    M_c: FloatArray
+    mc: McResult
+    kappa: float
+    kappa_sup: float
+    kappa_fraction: float
+    K: FloatArray
+    M_q: FloatArray
+    rho_k: FloatArray
+    bounds: RhoStar
+    hgamma: HGammaCondition
+    cube_halfwidth: float
+    u_max: float
+    L_u: float
+    lu_factor: float
+    lam: float
+    theta: float
+    theta_min: float
+    theta_factor: float
+    marginal: MarginalStability
+    controllable: Controllability
+    tolerances: Tolerances
+    checks: tuple[Check, ...] = field(default=())
+    timings: dict[str, float] = field(default_factory=dict)
+
+    # ------------------------------------------------------------ shortcuts
+    @property
+    def A_d(self) -> FloatArray:
+        """:math:`A_d` of the model."""
+        return self.model.A_d
+
+    @property
+    def B_d(self) -> FloatArray:
+        """:math:`B_d` of the model."""
+        return self.model.B_d
+
+    @property
+    def rho_star(self) -> float:
+        r""":math:`\rho^*`, Lemma 4."""
+        return self.bounds.rho_star
+
+    @property
+    def holds(self) -> bool:
+        """Every check holds: the design carries the guarantees of Theorem 3."""
+        return all(c.holds for c in self.checks)
+
+    @property
+    def failed(self) -> tuple[Check, ...]:
+        """The checks that do not hold."""
+        return tuple(c for c in self.checks if not c.holds)
+
+    def terminal_cost(self, x: Any) -> FloatArray:
+        r""":math:`V(x) = \Theta[x^\top M_q x + \lambda(x^\top M_c x)^{3/2}]` for ``x`` of shape (12,) or (n, 12)."""
+        x = np.asarray(x, dtype=np.float64)
+        quad = np.einsum("...i,ij,...j->...", x, self.M_q, x)
+        cub = np.einsum("...i,ij,...j->...", x, self.M_c, x)
+        return self.theta * (quad + self.lam * np.maximum(cub, 0.0) ** 1.5)
+
+    def saturated_gain(self, x: Any) -> FloatArray:
+        r"""The certified fallback law :math:`\mathrm{sat}(Kx)` with level :math:`u_{\max}` (Theorem 3)."""
+        x = np.asarray(x, dtype=np.float64)
+        return np.clip(x @ self.K.T, -self.u_max, self.u_max)
+
+    # ---------------------------------------------------------------- verify
+    def verify(self, *, strict: bool = False) -> tuple[Check, ...]:
+        """Recompute every check from the stored matrices and values.
+
+        Nothing is taken from :attr:`checks`: eigenvalues, residuals and
+        bounds are computed anew from ``A_d, B_d, M_c, M_q, K, kappa, L_u,
+        lam, theta, rho_k``.  A certificate edited by hand (e.g. with
+        ``dataclasses.replace``) is therefore judged on its contents.
+
+        Parameters
+        ----------
+        strict : bool, optional
+            Raise :class:`~mpccert.errors.CertificateError` naming the
+            failing checks, instead of returning them.
+
+        Returns
+        -------
+        tuple of Check
+        """
+        checks = _evaluate_checks(self)
+        failed = [c for c in checks if not c.holds]
+        if strict and failed:
+            lines = "; ".join(
+                f"{c.name} [{c.equation}]: {c.value:.6g} {c.relation} {c.bound:.6g} fails by {-c.margin:.3g}"
+                for c in failed
+            )
+            raise CertificateError(f"{len(failed)} check(s) fail: {lines}")
+        return checks
+
+    # ------------------------------------------------------------- renderings
+    def to_dict(self) -> dict[str, Any]:
+        r"""Every quantity and check as JSON-ready Python objects.
+
+        Arrays become nested lists; an undefined number (NaN, e.g. ``L_u``
+        when :math:`\rho^* \le 0`) becomes ``None`` (JSON ``null``).
+        """
+        b = self.bounds
+        return _jsonable({
+            "holds": self.holds,
+            "polytope": self.polytope.name,
+            "mc_method": self.mc.method,
+            "h": self.model.h,
+            "gamma": self.model.gamma,
+            "horizon": self.horizon,
+            "alpha": self.model.alpha,
+            "beta": self.model.beta,
+            "A_d": self.A_d.tolist(),
+            "B_d": self.B_d.tolist(),
+            "M_c": self.M_c.tolist(),
+            "M_c_condition_number": self.mc.condition_number,
+            "M_q": self.M_q.tolist(),
+            "K": self.K.tolist(),
+            "kappa": self.kappa,
+            "kappa_sup": self.kappa_sup,
+            "kappa_fraction": self.kappa_fraction,
+            "rho_tilde_plus_min": b.rho_tilde_plus_min,
+            "rho_bar_plus_min": b.rho_bar_plus_min,
+            "rho_min": b.rho_min,
+            "rho_star": b.rho_star,
+            "rho_star_binding": b.binding,
+            "cube_halfwidth": self.cube_halfwidth,
+            "u_max": self.u_max,
+            "L_u": self.L_u,
+            "lu_factor": self.lu_factor,
+            "lambda": self.lam,
+            "theta": self.theta,
+            "theta_min": self.theta_min,
+            "hgamma": {
+                "holds": self.hgamma.holds,
+                "worst_k": self.hgamma.worst_k,
+                "min_ratio": self.hgamma.min_ratio,
+                "bound": self.hgamma.bound,
+                "margin": self.hgamma.margin,
+                "violations": len(self.hgamma.violations),
+            },
+            "checks": [c.to_dict() for c in self.checks],
+            "timings": dict(self.timings),
+        })
+
+    def to_json(self, *, indent: int | None = 2) -> str:
+        """:meth:`to_dict` as a JSON string."""
+        return json.dumps(self.to_dict(), indent=indent)
+
+    def quantities(self) -> list[tuple[str, str, float]]:
+        """(symbol, paper equation, value) of every scalar quantity, in proof order."""
+        b = self.bounds
+        return [
+            ("alpha = e^{-h/gamma}", "eq. (ad dynamics)", self.model.alpha),
+            ("beta = (h/gamma) e^{-h/gamma}", "eq. (ad dynamics)", self.model.beta),
+            ("cond(M_c)", "eq. (Mc)", self.mc.condition_number),
+            ("kappa_sup = 1/lambda_max(B_d' M_c B_d)", "eq. (kappa)", self.kappa_sup),
+            ("kappa", "eq. (kappa)", self.kappa),
+            ("rho(A_d + B_d K)", "eq. (Mq)", float(np.max(np.abs(np.linalg.eigvals(self.A_d + self.B_d @ self.K))))),
+            ("lambda_max(M_q)", "eq. (Mq)", float(_sym_eig(self.M_q)[-1])),
+            ("rho_min", "eq. (R star bound)", b.rho_min),
+            ("rho~+_min", "eq. (R star bound)", b.rho_tilde_plus_min),
+            ("rho-+_min", "eq. (R star bound)", b.rho_bar_plus_min),
+            ("rho*", "eq. (R*)", b.rho_star),
+            ("u_max = rho* x cube half-width", "Theorem 3", self.u_max),
+            ("L_u", "Theorem 3", self.L_u),
+            ("lambda", "eq. (lambda eq)", self.lam),
+            ("Theta", "eq. (theta)", self.theta),
+            ("h/gamma bound e^{-h/gamma}(1+h/gamma)", "eq. (h/gam cons)", self.hgamma.bound),
+            ("min_k rho(k+1)/rho(k)", "eq. (h/gam cons)", self.hgamma.min_ratio),
+        ]
+
+    def to_text(self) -> str:
+        """A readable plain-text table of the quantities and the checks."""
+        lines = [
+            f"mpccert certificate: polytope {self.polytope.name}, M_c by {self.mc.method}, "
+            f"h = {self.model.h:g} s, gamma = {self.model.gamma:g} s, N = {self.horizon}",
+            "",
+            "Quantities",
+        ]
+        width = max(len(q[0]) for q in self.quantities())
+        for sym, eq, val in self.quantities():
+            lines.append(f"  {sym:<{width}}  {val:>14.6g}   {eq}")
+        lines.append(
+            f"  {'h/gamma worst k':<{width}}  {self.hgamma.worst_k:>14d}   "
+            f"t = {self.hgamma.worst_k * self.model.h:g} s"
+        )
+        lines += ["", "Checks"]
+        nw = max(len(c.name) for c in self.checks)
+        for c in self.checks:
+            mark = "ok  " if c.holds else "FAIL"
+            value = f"{c.value:>12.6g}" if math.isfinite(c.value) else f"{'undefined':>12}"
+            margin = f"{c.margin:>11.4g}" if math.isfinite(c.margin) else f"{'n/a':>11}"
+            lines.append(
+                f"  {mark} {c.name:<{nw}}  {value} {c.relation:>2} {c.bound:<12.6g}"
+                f" margin {margin}   {c.equation}"
+            )
+        if not math.isfinite(self.lam):
+            lines.append("  (L_u and lambda are undefined because rho* <= 0: repair the h/gamma condition first.)")
+        n_fail = len(self.failed)
+        lines += ["", "All checks hold." if n_fail == 0 else f"{n_fail} check(s) FAIL."]
+        return "\n".join(lines)
+
+    def to_markdown(self) -> str:
+        """The quantities and checks as Markdown tables."""
+        out = [
+            f"# Certificate ({self.polytope.name}, M_c by {self.mc.method})",
+            "",
+            "| quantity | value | paper |",
+            "|---|---:|---|",
+        ]
+        out += [f"| {s} | {v:.6g} | {e} |" for s, e, v in self.quantities()]
+        out += ["", "| check | value | relation | bound | margin | holds | paper |", "|---|---:|:---:|---:|---:|:---:|---|"]
+        out += [
+            f"| {c.name} | {c.value:.6g} | {c.relation} | {c.bound:.6g} | {c.margin:.4g} | "
+            f"{'yes' if c.holds else '**no**'} | {c.equation} |"
+            for c in self.checks
+        ]
+        return "\n".join(out) + "\n"
+
+
+def _evaluate_checks(c: Certificate) -> tuple[Check, ...]:
+    """Every check of the certificate, recomputed from its stored contents."""
+    tol = c.tolerances
+    A, B = c.A_d, c.B_d
+    ms = marginal_stability(A, circle_tol=tol.circle, normality_tol=tol.normality)
+    ctr = controllability(A, B, tol=tol.controllability)
+    Mc_eig = _sym_eig(c.M_c)
+    lyap_c = float(_sym_eig(A.T @ c.M_c @ A - c.M_c)[-1]) / float(Mc_eig[-1])
+    G = B.T @ c.M_c @ B
+    K_def = -c.kappa * (B.T @ c.M_c @ A)
+    k_dev = float(np.linalg.norm(c.K - K_def)) / max(float(np.linalg.norm(K_def)), np.finfo(float).tiny)
+    Acl = A + B @ c.K
+    cl_radius = float(np.max(np.abs(np.linalg.eigvals(Acl))))
+    Mq_eig = _sym_eig(c.M_q)
+    mq_res = float(np.linalg.norm(Acl.T @ c.M_q @ Acl - c.M_q + np.eye(A.shape[0]), 2)) / max(1.0, float(Mq_eig[-1]))
+    hg = hgamma_condition(c.rho_k, c.model.h_over_gamma)
+    rs = rho_star(c.rho_k, c.model.h_over_gamma)
+    rel = lambda a, b: abs(a - b) / max(abs(b), np.finfo(float).tiny)  # noqa: E731
+    cube_gauge = c.u_max * float(np.max(np.sum(np.abs(c.polytope.rows), axis=1)))
+    lam_def = lambda_value(c.kappa, c.L_u, A, B, c.M_q, c.M_c)
+    th_min = theta_bound(c.Q, c.R, c.K)
+    th_name = (
+        "Theta >= lambda_max(Q + K' R K)" if _is_diagonal(c.R)
+        else "Theta >= lambda_max(Q + lambda_max(R) K' K) (R not diagonal)"
+    )
+    cmp = Check.compare
+    return (
+        cmp("spectral radius of A_d <= 1", "footnote 1 (marginal stability)", ms.spectral_radius, "<=", 1.0 + tol.circle),
+        cmp("unit-circle eigenvalues of A_d semisimple", "footnote 1 (marginal stability)", ms.departure, "<=", tol.normality),
+        cmp("(A_d, B_d) controllable (PBH margin)", "Theorem 1, Theorem 3", ctr.pbh_margin, ">", tol.controllability),
+        cmp("M_c positive definite (lambda_min)", "eq. (Mc)", float(Mc_eig[0]), ">", 0.0),
+        cmp("A_d' M_c A_d - M_c <= 0 (relative lambda_max)", "eq. (Mc)", lyap_c, "<=", tol.lyapunov),
+        cmp("kappa lambda_max(B_d' M_c B_d) < 1", "eq. (kappa)", c.kappa * float(_sym_eig(G)[-1]), "<", 1.0),
+        cmp("K = -kappa B_d' M_c A_d (relative deviation)", "eq. (smallgain)", k_dev, "<=", tol.definition),
+        cmp("A_d + B_d K is Schur (spectral radius)", "eq. (Mq)", cl_radius, "<", 1.0),
+        cmp("M_q positive definite (lambda_min)", "eq. (Mq)", float(Mq_eig[0]), ">", 0.0),
+        cmp("(A_d+B_d K)' M_q (A_d+B_d K) - M_q = -I (relative residual)", "eq. (Mq)", mq_res, "<=", tol.lyapunov),
+        cmp("Q positive definite (lambda_min)", "Theorem 3", float(_sym_eig(c.Q)[0]), ">", 0.0),
+        cmp("R positive definite (lambda_min)", "Theorem 3", float(_sym_eig(c.R)[0]), ">", 0.0),
+        cmp("reference feasible: min_k rho(k) > 0", "eqs. (R(t)), (R(k))", float(np.min(c.rho_k)), ">", 0.0),
+        cmp("h/gamma condition: min_k rho(k+1)/rho(k) > e^{-h/gamma}(1+h/gamma)", "eq. (h/gam cons), Theorem 2", hg.min_ratio, ">", hg.bound),
+        cmp("rho* > 0", "Lemma 4, eq. (R*)", rs.rho_star, ">", 0.0),
+        cmp("stored rho* equals eq. (R*) (relative deviation)", "Lemma 4, eq. (R star bound)", rel(c.bounds.rho_star, rs.rho_star), "<=", tol.definition),
+        cmp("saturation cube inside U'' (gauge of its vertex / rho*)", "Theorem 3 proof, Lemma 4", cube_gauge / rs.rho_star if rs.rho_star > 0 else math.nan, "<=", 1.0 + tol.definition),
+        cmp("L_u u_max > 1", "Theorem 3", c.L_u * c.u_max, ">", 1.0),
+        cmp("lambda equals eq. (lambda eq) (relative deviation)", "eq. (lambda eq)", rel(c.lam, lam_def), "<=", tol.definition),
+        cmp(th_name, "eq. (theta)", c.theta, ">=", th_min),
+    )
+
+
+def certify(
+    model: OuterLoopModel,
+    margin: ThrustMargin,
+    polytope: Polytope,
+    Q: Any,
+    R: Any,
+    N: int | None = None,
+    *,
+    Q_layout: str = "block",
+    mc_method: Literal["lyapunov", "sdp"] = "lyapunov",
+    kappa_fraction: float = 0.5,
+    lu_factor: float = 1.01,
+    theta_factor: float = 1.0,
+    tolerances: Tolerances | None = None,
+) -> Certificate:
+    r"""Compute the stability certificate of Theorem 3 for a design.
+
+    Parameters
+    ----------
+    model : OuterLoopModel
+        Supplies :math:`A_d, B_d, h, \gamma`.
+    margin : ThrustMargin
+        Supplies :math:`\rho(j)`; its ``h`` must equal ``model.h``.
+    polytope : Polytope
+        The set :math:`\mathscr U` (e.g. :func:`~mpccert.polytope.dodecahedron`).
+    Q : (12, 12) or (12,) array_like
+        Stage state weight, positive definite; a vector is its diagonal.
+    R : (3, 3) or (3,) array_like
+        Stage input weight, positive definite.
+    N : int, optional
+        Prediction horizon; defaults to ``margin.horizon`` and may not exceed it.
+    Q_layout : {"block", "per-axis"}, optional
+        The layout ``Q`` is written in (see :mod:`mpccert.layout`); default
+        ``"block"``, the library's own.
+    mc_method : {"lyapunov", "sdp"}, optional
+        How :math:`M_c` is built (:func:`~mpccert.stability.lyapunov_mc` or
+        :func:`~mpccert.stability.sdp_mc`).
+    kappa_fraction : float, optional
+        :math:`\kappa/\kappa_{\sup}` in (0, 1); default 0.5.
+    lu_factor : float, optional
+        :math:`L_u u_{\max}`; must be > 1 for Theorem 3 (a smaller value is
+        accepted and reported as a failing check).  Default 1.01: just above
+        the infimum, since :math:`\lambda` grows with :math:`L_u`.
+    theta_factor : float, optional
+        :math:`\Theta/\Theta_{\min}`; default 1 (eq. theta is non-strict).
+    tolerances : Tolerances, optional
+
+    Returns
+    -------
+    Certificate
+
+    Raises
+    ------
+    NotMarginallyStableError, UncontrollableError
+        When :math:`M_c` or :math:`M_q` cannot be computed at all.
+    InvalidParameterError, DimensionError
+        For bad input.
+    """
+    timings: dict[str, float] = {}
+    t_all = time.perf_counter()
+    if not isinstance(model, OuterLoopModel):
+        raise InvalidParameterError(f"model must be an OuterLoopModel; got {type(model).__name__}.")
+    if not isinstance(margin, ThrustMargin):
+        raise InvalidParameterError(f"margin must be a ThrustMargin; got {type(margin).__name__}.")
+    if not isinstance(polytope, Polytope):
+        raise InvalidParameterError(f"polytope must be a Polytope; got {type(polytope).__name__}.")
+    if abs(margin.h - model.h) > 1e-12 * model.h:
+        raise InvalidParameterError(
+            f"margin.h = {margin.h} differs from model.h = {model.h}: build the ThrustMargin "
+            "with the model's sampling period."
+        )
+    if N is None:
+        N = margin.horizon
+    N = as_positive_int("N", N)
+    if N > margin.horizon:
+        raise InvalidParameterError(
+            f"N = {N} exceeds the horizon the margin was computed for ({margin.horizon}); "
+            f"build the ThrustMargin with horizon >= {N}."
+        )
+    tol = tolerances if tolerances is not None else Tolerances()
+    Qb = as_square_psd("Q", Q, STATE_DIM)
+    Qb = to_block(Qb, Q_layout)
+    Rm = as_square_psd("R", R, INPUT_DIM)
+    kappa_fraction = as_scalar("kappa_fraction", kappa_fraction, positive=True)
+    lu_factor = as_scalar("lu_factor", lu_factor, positive=True)
+    theta_factor = as_scalar("theta_factor", theta_factor, positive=True)
+
+    A, B = model.A_d, model.B_d
+    t0 = time.perf_counter()
+    ms = marginal_stability(A, circle_tol=tol.circle, normality_tol=tol.normality)
+    if not ms.holds:
+        raise NotMarginallyStableError(f"A_d is not marginally stable: {ms.reason}.")
+    ctr = controllability(A, B, tol=tol.controllability)
+    if not ctr.holds:
+        raise UncontrollableError(
+            f"(A_d, B_d) is not controllable: PBH margin {ctr.pbh_margin:.3g} at eigenvalue "
+            f"{ctr.worst_eigenvalue:.6g} (tolerance {tol.controllability:g})."
+        )
+    timings["hypotheses"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    options: dict[str, Any] = (
+        {"circle_tol": tol.circle, "normality_tol": tol.normality} if mc_method == "lyapunov" else {}
+    )
+    mc = compute_mc(A, mc_method, **options)
+    timings["M_c"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    sg = small_gain(A, B, mc.M_c, kappa_fraction=kappa_fraction)
+    timings["K, M_q"] = time.perf_counter() - t0
+
+    rho_k = np.asarray(margin.rho_k[: margin.steps + N], dtype=np.float64).copy()
+    rho_k.setflags(write=False)
+    bounds = rho_star(rho_k, model.h_over_gamma)
+    hg = hgamma_condition(rho_k, model.h_over_gamma)
+    c_half = polytope.cube_halfwidth
+    u_max = bounds.rho_star * c_half
+    # With rho* <= 0 (the h/gamma condition fails) there is no saturation
+    # level, so L_u and lambda are undefined: NaN, and their checks fail.
+    L_u = lu_factor / u_max if u_max > 0 else math.nan
+    lam = lambda_value(sg.kappa, L_u, A, B, sg.M_q, mc.M_c) if u_max > 0 else math.nan
+    th_min = theta_bound(Qb, Rm, sg.K)
+    for arr in (Qb, Rm):
+        arr.setflags(write=False)
+
+    cert = Certificate(
+        model=model, polytope=polytope, Q=Qb, R=Rm, horizon=N, M_c=mc.M_c, mc=mc,
+        kappa=sg.kappa, kappa_sup=sg.kappa_sup, kappa_fraction=kappa_fraction, K=sg.K,
+        M_q=sg.M_q, rho_k=rho_k, bounds=bounds, hgamma=hg, cube_halfwidth=c_half,
+        u_max=u_max, L_u=L_u, lu_factor=lu_factor, lam=lam, theta=theta_factor * th_min,
+        theta_min=th_min, theta_factor=theta_factor, marginal=ms, controllable=ctr,
+        tolerances=tol,
+    )
+    t0 = time.perf_counter()
+    checks = _evaluate_checks(cert)
+    timings["checks"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_all
+    object.__setattr__(cert, "checks", checks)
+    object.__setattr__(cert, "timings", timings)
+    return cert

@@ -1,0 +1,77 @@
+"""Exceptions and warnings raised by mpccert.
+
+Every exception derives from :class:`MpcCertError`, and also from the
+built-in exception a caller would naturally catch (``ValueError`` for bad
+input, ``RuntimeError`` for a numerical back end that failed), so both
+``except MpcCertError`` and ``except ValueError`` work.
+
+A hypothesis of a theorem that does not hold for a design is *not* an
+exception: it is a failing :class:`~mpccert.certificate.Check` in the
+certificate.  Exceptions are for input that cannot be used at all, and for
+situations where nothing downstream can be computed.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "MpcCertError",
+    "DimensionError",
+    "NonFiniteError",
+    "InvalidParameterError",
+    "ExpressionError",
+    "ScenarioError",
+    "InfeasibleReferenceError",
+    "NotMarginallyStableError",
+    "UncontrollableError",
+    "SolverError",
+    "CertificateError",
+    "MpcCertWarning",
+]
+
+
+class MpcCertError(Exception):
+    """Base class of every error raised by mpccert."""
+
+
+class DimensionError(MpcCertError, ValueError):
+    """An array has the wrong shape."""
+
+
+class NonFiniteError(MpcCertError, ValueError):
+    """An array or scalar contains NaN or infinity."""
+
+
+class InvalidParameterError(MpcCertError, ValueError):
+    """A parameter is outside its admissible range (e.g. ``h <= 0``)."""
+
+
+class ExpressionError(MpcCertError, ValueError):
+    """A reference expression cannot be parsed or evaluated."""
+
+
+class ScenarioError(MpcCertError, ValueError):
+    """A scenario file is malformed (unknown key, wrong type, missing key)."""
+
+
+class InfeasibleReferenceError(MpcCertError, ValueError):
+    """The reference leaves the thrust band, so that rho(t) <= 0 somewhere."""
+
+
+class NotMarginallyStableError(MpcCertError, ValueError):
+    """A computation needs a marginally stable system and did not get one."""
+
+
+class UncontrollableError(MpcCertError, ValueError):
+    """A computation needs a controllable pair (A, B) and did not get one."""
+
+
+class SolverError(MpcCertError, RuntimeError):
+    """A numerical back end (an SDP, a Lyapunov solve) failed."""
+
+
+class CertificateError(MpcCertError, AssertionError):
+    """``Certificate.verify(strict=True)`` found a check that does not hold."""
+
+
+class MpcCertWarning(UserWarning):
+    """Numerical trouble that does not invalidate a result."""

@@ -1,0 +1,291 @@
+r"""The thrust margin :math:`\rho(t)` and its sampled minima :math:`\rho_{i|k}`.
+
+.. math::
+
+    \rho(t) = \min\big(\bar T(t) - \delta,\ T_{\max} - \bar T(t)\big)
+    \qquad\text{(eq. R(t))}
+
+is the radius of the ball :math:`\|a_d\| \le \rho(t)` that keeps the thrust
+:math:`T = \|a_d + \bar T\bar z_B\|` in :math:`[\delta, T_{\max}]`, and
+
+.. math::
+
+    \rho_{i|k} = \min_{t\in[t_{k+i},\,t_{k+i+1}]} \rho(t)
+    \qquad\text{(eq. R(k))}
+
+is its minimum over a *closed* sampling interval.  The paper writes
+:math:`\rho(k) = \rho_{0|k}`; since :math:`\rho_{i|k} = \rho(k+i)`, one
+sequence :math:`\rho(j)`, :math:`j = 0, \dots, K+N-1`, serves every MPC
+step :math:`k < K` and every prediction step :math:`i \le N`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+import scipy.optimize
+
+from ._validation import as_positive_int, as_scalar
+from .errors import InfeasibleReferenceError, InvalidParameterError
+
+__all__ = ["ThrustMargin", "HGammaCondition", "SupportsThrust", "hgamma_condition"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class SupportsThrust(Protocol):
+    """Anything with a vectorised reference thrust ``thrust(t) -> (n,)``."""
+
+    def thrust(self, t: Any) -> FloatArray: ...
+
+
+@dataclass(frozen=True, eq=False)
+class HGammaCondition:
+    r"""The h/γ condition of Theorem 2, eq. (h/gam cons), checked for every k.
+
+    .. math::
+
+        \rho(k+1) > e^{-h/\gamma}\,(1 + h/\gamma)\,\rho(k) = (\alpha+\beta)\rho(k).
+
+    Attributes
+    ----------
+    holds : bool
+        The strict inequality holds for every ``k`` in ``0 .. len(ratios)-1``.
+    ratios : (n-1,) ndarray
+        :math:`\rho(k+1)/\rho(k)`.
+    bound : float
+        :math:`e^{-h/\gamma}(1 + h/\gamma)`.
+    worst_k : int
+        :math:`\arg\min_k \rho(k+1)/\rho(k)`.
+    min_ratio : float
+        The ratio at ``worst_k``.
+    margin : float
+        ``min_ratio - bound``; positive when the condition holds.
+    violations : (p,) int ndarray
+        Every ``k`` at which the condition fails.
+    """
+
+    holds: bool
+    ratios: FloatArray
+    bound: float
+    worst_k: int
+    min_ratio: float
+    margin: float
+    violations: npt.NDArray[np.intp]
+
+
+def hgamma_condition(rho_k: Any, h_over_gamma: float) -> HGammaCondition:
+    """Check eq. (h/gam cons) on a sequence :math:`\\rho(k)`; see :class:`HGammaCondition`."""
+    rho_k = np.asarray(rho_k, dtype=np.float64)
+    r = as_scalar("h_over_gamma", h_over_gamma, positive=True)
+    if rho_k.ndim != 1 or rho_k.size < 2:
+        raise InvalidParameterError(
+            f"rho_k must be a sequence of at least two values; got shape {rho_k.shape}."
+        )
+    bound = math.exp(-r) * (1.0 + r)
+    ratios = rho_k[1:] / rho_k[:-1]
+    worst = int(np.argmin(ratios))
+    violations = np.flatnonzero(~(ratios > bound))
+    ratios.setflags(write=False)
+    violations.setflags(write=False)
+    return HGammaCondition(
+        holds=violations.size == 0,
+        ratios=ratios,
+        bound=bound,
+        worst_k=worst,
+        min_ratio=float(ratios[worst]),
+        margin=float(ratios[worst] - bound),
+        violations=violations,
+    )
+
+
+class ThrustMargin:
+    r"""The thrust margin :math:`\rho(t)` of a reference and its interval minima :math:`\rho(k)`.
+
+    Parameters
+    ----------
+    reference : SupportsThrust
+        The feasible reference; only its thrust :math:`\bar T(t)` is used
+        (e.g. :class:`~mpccert.reference.FlatReference`).
+    T_max : float
+        Maximal mass-normalised thrust [m/s²].
+    delta : float
+        Lower thrust margin :math:`\delta \ge 0` [m/s²] of eq. (R(t)): the
+        thrust is kept in :math:`[\delta, T_{\max}]`.  The paper does not
+        state its value.
+    h : float
+        Sampling period [s].
+    duration : float
+        Length of the run [s]; the run has ``K = round(duration/h)`` MPC steps.
+    horizon : int
+        Prediction horizon ``N``; :math:`\rho(j)` is computed for
+        ``j = 0 .. K+N-1``, every interval the MPC will look at.
+    samples_per_interval : int, optional
+        Dense samples of :math:`\rho` per interval (endpoints included)
+        before the minimum is refined; default 32.
+    xtol : float, optional
+        Absolute time tolerance of the bounded scalar refinement, as a
+        fraction of ``h``; default 1e-10.
+
+    Raises
+    ------
+    InfeasibleReferenceError
+        If :math:`\rho(t) \le 0` somewhere on ``[0, (K+N)h]``: the message
+        names the first such time, the value, and which thrust bound is lost.
+
+    Notes
+    -----
+    Each :math:`\rho(j)` is the true minimum over the closed interval: the
+    smallest of the dense samples is refined by bounded scalar minimisation
+    (``scipy.optimize.minimize_scalar(method="bounded")``) on the bracket
+    around it, and the smaller of the two values is kept.  Endpoint values
+    alone would overstate :math:`\rho_{i|k}` wherever :math:`\bar T` has an
+    extremum inside the interval.
+    """
+
+    def __init__(
+        self,
+        reference: SupportsThrust,
+        T_max: float,
+        delta: float,
+        h: float,
+        *,
+        duration: float,
+        horizon: int,
+        samples_per_interval: int = 32,
+        xtol: float = 1e-10,
+    ) -> None:
+        if not callable(getattr(reference, "thrust", None)):
+            raise InvalidParameterError(
+                f"reference must provide thrust(t) (e.g. a FlatReference); got {type(reference).__name__}."
+            )
+        self._reference = reference
+        self._T_max = as_scalar("T_max", T_max, positive=True)
+        g = getattr(reference, "g", None)
+        if g is not None and not self._T_max > g:
+            raise InvalidParameterError(
+                f"T_max must exceed g = {g} (the vehicle must be able to hover); got T_max = {self._T_max}."
+            )
+        self._delta = as_scalar("delta", delta, nonnegative=True, fix="delta is the lower thrust margin in m/s^2.")
+        self._h = as_scalar("h", h, positive=True)
+        duration = as_scalar("duration", duration, positive=True)
+        steps = round(duration / self._h)
+        if steps < 1 or abs(steps * self._h - duration) > 1e-9 * max(1.0, duration):
+            raise InvalidParameterError(
+                f"duration must be a positive whole number of samples h = {self._h}; "
+                f"got duration = {duration} ({duration / self._h:.6g} samples)."
+            )
+        self._steps = int(steps)
+        self._horizon = as_positive_int("horizon", horizon)
+        S = as_positive_int("samples_per_interval", samples_per_interval)
+        if S < 2:
+            raise InvalidParameterError(f"samples_per_interval must be >= 2; got {S}.")
+        xtol = as_scalar("xtol", xtol, positive=True)
+
+        n = self._steps + self._horizon
+        frac = np.linspace(0.0, 1.0, S)
+        grid = self._h * (np.arange(n)[:, None] + frac[None, :])          # (n, S)
+        values = self.rho(grid.ravel()).reshape(grid.shape)
+        self._check_feasible(grid.ravel(), values.ravel())
+        idx = np.argmin(values, axis=1)
+        rho_k = values[np.arange(n), idx].copy()
+        argmin_t = grid[np.arange(n), idx].copy()
+        for j in range(n):
+            lo = grid[j, max(idx[j] - 1, 0)]
+            hi = grid[j, min(idx[j] + 1, S - 1)]
+            res = scipy.optimize.minimize_scalar(
+                lambda s: float(self.rho(s)[0]), bounds=(lo, hi), method="bounded",
+                options={"xatol": xtol * self._h},
+            )
+            if res.fun < rho_k[j]:
+                rho_k[j], argmin_t[j] = float(res.fun), float(res.x)
+        self._check_feasible(argmin_t, rho_k)
+        rho_k.setflags(write=False)
+        argmin_t.setflags(write=False)
+        self._rho_k = rho_k
+        self._argmin_t = argmin_t
+
+    # ------------------------------------------------------------------ API
+    @property
+    def reference(self) -> SupportsThrust:
+        """The reference whose thrust defines :math:`\\rho`."""
+        return self._reference
+
+    @property
+    def T_max(self) -> float:
+        """Maximal thrust [m/s²]."""
+        return self._T_max
+
+    @property
+    def delta(self) -> float:
+        """Lower thrust margin δ [m/s²]."""
+        return self._delta
+
+    @property
+    def h(self) -> float:
+        """Sampling period [s]."""
+        return self._h
+
+    @property
+    def steps(self) -> int:
+        """Number ``K`` of MPC steps in the run."""
+        return self._steps
+
+    @property
+    def horizon(self) -> int:
+        """Prediction horizon ``N`` the intervals were computed for."""
+        return self._horizon
+
+    @property
+    def rho_k(self) -> FloatArray:
+        r""":math:`\rho(j) = \min_{[t_j, t_{j+1}]}\rho`, ``j = 0 .. K+N-1`` (eq. R(k)), read-only."""
+        return self._rho_k
+
+    @property
+    def argmin_times(self) -> FloatArray:
+        """The times at which each :attr:`rho_k` is attained."""
+        return self._argmin_t
+
+    def rho(self, t: Any) -> FloatArray:
+        r""":math:`\rho(t) = \min(\bar T(t)-\delta,\ T_{\max}-\bar T(t))`, eq. (R(t)); vectorised, shape of ``np.atleast_1d(t)``."""
+        thrust = np.asarray(self._reference.thrust(np.atleast_1d(np.asarray(t, dtype=np.float64))), dtype=np.float64)
+        return np.minimum(thrust - self._delta, self._T_max - thrust)
+
+    def rho_interval(self, k: int, i: int = 0) -> float:
+        r""":math:`\rho_{i|k} = \rho(k+i)`."""
+        j = k + i
+        if not 0 <= j < self._rho_k.size:
+            raise InvalidParameterError(
+                f"k + i must lie in [0, {self._rho_k.size - 1}] (run of {self._steps} steps, "
+                f"horizon {self._horizon}); got k={k}, i={i}."
+            )
+        return float(self._rho_k[j])
+
+    def hgamma(self, gamma: float) -> HGammaCondition:
+        """The h/γ condition (eq. h/gam cons) over every consecutive pair of :attr:`rho_k`."""
+        gamma = as_scalar("gamma", gamma, positive=True)
+        return hgamma_condition(self._rho_k, self._h / gamma)
+
+    # ------------------------------------------------------------ internal
+    def _check_feasible(self, t: FloatArray, rho: FloatArray) -> None:
+        bad = np.flatnonzero(~(rho > 0))
+        if bad.size == 0:
+            return
+        order = bad[np.argsort(t[bad])]
+        first = int(order[0])
+        t0 = float(t[first])
+        thrust = float(np.asarray(self._reference.thrust(np.array([t0])))[0])
+        if thrust - self._delta <= self._T_max - thrust:
+            which = f"the reference thrust T_bar = {thrust:.6g} is not above delta = {self._delta:g}"
+            fix = "lower delta or use a reference that accelerates downward less"
+        else:
+            which = f"the reference thrust T_bar = {thrust:.6g} is not below T_max = {self._T_max:g}"
+            fix = "raise T_max or use a slower reference"
+        raise InfeasibleReferenceError(
+            f"the reference is infeasible: rho(t) = {float(rho[first]):.6g} <= 0 first at "
+            f"t = {t0:.6g} s ({which}); {fix}."
+        )

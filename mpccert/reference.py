@@ -1,0 +1,758 @@
+"""Flat reference trajectories for a quadcopter with linear drag.
+
+The vehicle is modelled in a North-East-Down (NED) world frame
+``{x_G, y_G, z_G}`` with ``z_G = [0, 0, 1]`` pointing down.  The thrust acts
+along the negative body axis ``-z_B``, so that the translational dynamics read
+
+.. math::
+
+    \\dot p = v, \\qquad
+    \\dot v = g z_G - T z_B - D v, \\qquad
+    \\dot R = R S(\\omega),
+
+with ``D = diag(d_x, d_y, d_z) > 0`` the mass-normalised drag (units 1/s)
+and ``R = [x_B y_B z_B]`` in SO(3).
+
+By differential flatness, a reference position ``p̄(t)`` and a heading
+``ψ̄(t)`` determine the whole reference: ``v̄ = dp̄/dt``, ``ā = dv̄/dt``, the
+jerk and the snap, the thrust ``T̄ = ‖g z_G − D v̄ − ā‖``, the thrust axis
+``z̄_B = (g z_G − D v̄ − ā) / T̄`` and the attitude ``R̄`` (see
+:class:`FlatReference` for the heading construction).
+
+Expressions are parsed with :func:`sympy.parsing.sympy_parser.parse_expr`,
+which evaluates its input with :func:`eval`: do not feed it untrusted text.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import sympy
+from sympy.core.function import AppliedUndef
+from sympy.parsing.sympy_parser import parse_expr, standard_transformations
+
+from ._validation import as_float_array, as_scalar
+from .errors import DimensionError, ExpressionError, InvalidParameterError
+
+__all__ = ["FlatReference"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: The time symbol used in every reference expression.
+_T = sympy.Symbol("t", real=True)
+
+#: Highest derivative order of the position that is computed.
+_MAX_POSITION_ORDER = 4
+#: Highest derivative order of the heading that is computed.
+_MAX_YAW_ORDER = 2
+
+#: ``z_B`` is undefined when ``T̄ <= _THRUST_TOL * g`` (free fall).
+_THRUST_TOL = 1e-9
+#: The heading construction is singular when ``‖y_c × z̄_B‖ < _HEADING_TOL``.
+_HEADING_TOL = 1e-9
+#: Relative size of an imaginary part that is accepted as round-off.
+_IMAG_TOL = 1e-12
+
+_POSITION_NAMES = ("position", "velocity", "acceleration", "jerk", "snap")
+_YAW_NAMES = ("yaw", "yaw rate", "yaw acceleration")
+
+_Compiled = Callable[[FloatArray], Any]
+
+
+def _parse(name: str, value: Any) -> sympy.Expr:
+    """Turn a string, a sympy expression or a real number into a sympy expression in ``t``."""
+    if isinstance(value, str):
+        text = value
+        try:
+            expr = parse_expr(
+                text, local_dict={"t": _T}, transformations=standard_transformations
+            )
+        except Exception as exc:  # parse_expr raises many types (SyntaxError, TokenError, TypeError...)
+            hint = " Write powers as '**', not '^'." if "^" in text else ""
+            hint += " Multiplication must be explicit ('2*t', not '2t')."
+            raise ExpressionError(
+                f"{name}: cannot parse {text!r}: {type(exc).__name__}: {exc}.{hint}"
+            ) from exc
+    elif isinstance(value, bool):
+        raise ExpressionError(
+            f"{name} must be a string or a sympy expression in t; got the boolean {value!r}."
+        )
+    elif isinstance(value, (int, float, np.integer, np.floating)):
+        expr = sympy.sympify(float(value) if isinstance(value, (float, np.floating)) else int(value))
+    elif isinstance(value, sympy.Basic):
+        expr = value
+    else:
+        raise ExpressionError(
+            f"{name} must be a string or a sympy expression in t; got {value!r} "
+            f"of type {type(value).__name__}."
+        )
+
+    if not isinstance(expr, sympy.Expr):
+        raise ExpressionError(
+            f"{name}: {expr!s} (from {value!r}) is a {type(expr).__name__}, not a "
+            f"real-valued expression in t."
+        )
+    # Any symbol spelled "t" is the time, whatever its assumptions.
+    renames = {s: _T for s in expr.free_symbols if isinstance(s, sympy.Symbol) and s.name == "t"}
+    if renames:
+        expr = expr.xreplace(renames)
+    unknown = sorted((s for s in expr.free_symbols if s != _T), key=str)
+    if unknown:
+        names = ", ".join(str(s) for s in unknown)
+        raise ExpressionError(
+            f"{name}: {expr!s} contains the unknown symbol(s) {names}; the only free "
+            f"symbol allowed is t. Replace {names} by numerical values."
+        )
+    undefined = sorted(expr.atoms(AppliedUndef), key=str)
+    if undefined:
+        names = ", ".join(str(f) for f in undefined)
+        raise ExpressionError(
+            f"{name}: {expr!s} calls the undefined function(s) {names}. Use sympy's "
+            f"elementary functions (sin, cos, exp, log, sqrt, ...) or a closed form."
+        )
+    if expr.has(sympy.zoo, sympy.oo, -sympy.oo, sympy.nan):
+        raise ExpressionError(
+            f"{name}: {expr!s} (from {value!r}) is not finite. Remove the division by "
+            f"zero or the infinity."
+        )
+    return expr
+
+
+def _parse_drag(value: Any) -> FloatArray:
+    """The drag diagonal ``(d_x, d_y, d_z)`` from a length-3 vector or a 3x3 diagonal matrix."""
+    if isinstance(value, str):
+        raise InvalidParameterError(f"drag must be 3 real numbers; got the string {value!r}.")
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(
+            f"drag must be a length-3 vector or a (3, 3) diagonal matrix of real numbers; "
+            f"got {value!r} ({exc})."
+        ) from exc
+    if arr.shape == (3, 3):
+        for i in range(3):
+            for j in range(3):
+                if i != j and arr[i, j] != 0:
+                    raise InvalidParameterError(
+                        f"drag must be diagonal; drag[{i}, {j}] = {arr[i, j]!r}. The model "
+                        f"uses D = diag(d_x, d_y, d_z): pass the diagonal only."
+                    )
+        arr = np.diag(arr).copy()
+    elif arr.shape != (3,):
+        raise DimensionError(
+            f"drag: expected a length-3 vector (d_x, d_y, d_z) or a (3, 3) diagonal matrix "
+            f"but found shape {arr.shape}."
+        )
+    fix = "Drag coefficients are mass-normalised rates in 1/s and must be positive."
+    out = np.array([as_scalar(f"drag[{i}]", arr[i], positive=True, fix=fix) for i in range(3)])
+    out.flags.writeable = False
+    return out
+
+
+def _as_times(t: Any) -> FloatArray:
+    """A finite 1-D float array of times from a scalar or a 1-D array."""
+    arr = np.atleast_1d(as_float_array("t", t))
+    if arr.ndim != 1:
+        raise DimensionError(
+            f"t: expected a scalar or a 1-D array of times but found shape {arr.shape}."
+        )
+    return arr
+
+
+def _readonly(arr: FloatArray) -> FloatArray:
+    arr.flags.writeable = False
+    return arr
+
+
+class FlatReference:
+    """A quadcopter reference generated by differential flatness.
+
+    Parameters
+    ----------
+    position : sequence of 3 str or sympy.Expr
+        The reference position ``p̄(t) = [p_x, p_y, p_z]`` in the NED world
+        frame (m), as strings or sympy expressions in the single symbol
+        ``t`` (s).  Strings are parsed strictly: only sympy's standard
+        transformations, so multiplication must be explicit (``2*t``) and
+        powers are written ``**``.  Real numbers are accepted as constants.
+    yaw : str or sympy.Expr, default "0"
+        The reference heading ``ψ̄(t)`` (rad): the angle between the
+        projection of ``x_B`` onto the ``x_G``–``y_G`` plane and ``x_G``.
+    g : float, default 9.81
+        Gravitational acceleration (m/s²), finite and ``> 0``.
+    drag : array_like, shape (3,) or (3, 3)
+        Mass-normalised drag ``(d_x, d_y, d_z)`` (1/s), each finite and
+        ``> 0``; a ``(3, 3)`` diagonal matrix is also accepted.  Required:
+        there is no default drag.
+
+    Raises
+    ------
+    ExpressionError
+        A string cannot be parsed, an expression contains a symbol other
+        than ``t`` or an undefined function, or is not finite.
+    DimensionError
+        ``position`` does not have three components, ``yaw`` is not a single
+        expression, or ``drag`` has the wrong shape.
+    InvalidParameterError
+        ``g`` or a drag coefficient is not positive, or ``drag`` is a
+        matrix with a non-zero off-diagonal entry.
+    NonFiniteError
+        ``g`` or a drag coefficient is NaN or infinite.
+
+    Notes
+    -----
+    The flat outputs ``(p̄, ψ̄)`` determine
+
+    * ``v̄ = dp̄/dt``, ``ā = d²p̄/dt²``, jerk ``d³p̄/dt³``, snap ``d⁴p̄/dt⁴``;
+    * the thrust vector ``f̄ = g z_G − D v̄ − ā = T̄ z̄_B`` (from
+      ``dv̄/dt = g z_G − T̄ z̄_B − D v̄``), the thrust ``T̄ = ‖f̄‖`` and the
+      thrust axis ``z̄_B = f̄ / T̄`` (undefined in free fall, ``T̄ = 0``);
+    * the attitude, by the following construction: with the heading vector
+      ``y_c = [−sin ψ̄, cos ψ̄, 0]``,
+
+      ``x̄_B = (y_c × z̄_B) / ‖y_c × z̄_B‖``,  ``ȳ_B = z̄_B × x̄_B``,
+      ``R̄ = [x̄_B ȳ_B z̄_B]`` (columns).
+
+      ``x̄_B`` is orthogonal to ``y_c``, so its horizontal projection is a
+      positive multiple of ``[cos ψ̄, sin ψ̄, 0]`` and ``ψ̄`` is exactly the
+      heading defined above; at hover (``z̄_B = z_G``)
+      ``x̄_B = [cos ψ̄, sin ψ̄, 0]``.  The construction is singular when
+      ``z̄_B`` is horizontal and along ``±y_c``; evaluation raises
+      :class:`~mpccert.errors.ExpressionError` when ``‖y_c × z̄_B‖ < 1e-9``.
+
+    All derivatives are computed symbolically once (``sympy.diff``) and
+    compiled once with ``sympy.lambdify(modules="numpy")``; evaluation is
+    vectorised.  Every evaluation method takes a scalar or a 1-D array ``t``
+    and returns an array whose leading axis has length
+    ``n = np.atleast_1d(t).size``.  A NaN, an infinity or a complex value
+    produced by an expression raises
+    :class:`~mpccert.errors.ExpressionError` naming the first offending
+    time and the quantity.
+
+    The object is immutable: attributes cannot be set and the returned
+    ``drag`` array is read-only.
+
+    Examples
+    --------
+    >>> ref = FlatReference(["0", "0", "-10"], "0.3", drag=(0.26, 0.28, 0.42))
+    >>> float(ref.thrust(0.0)[0])
+    9.81
+    >>> ref.rotation([0.0, 1.0]).shape
+    (2, 3, 3)
+    """
+
+    __slots__ = (
+        "_g",
+        "_drag",
+        "_p_exprs",
+        "_yaw_exprs",
+        "_thrust_vector_expr",
+        "_thrust_expr",
+        "_p_funcs",
+        "_yaw_funcs",
+    )
+
+    def __init__(
+        self,
+        position: Sequence[str | sympy.Expr],
+        yaw: str | sympy.Expr = "0",
+        *,
+        g: float = 9.81,
+        drag: npt.ArrayLike,
+    ) -> None:
+        set_ = object.__setattr__
+        g_value = as_scalar(
+            "g", g, positive=True, fix="g is the gravitational acceleration in m/s^2, e.g. 9.81."
+        )
+        drag_value = _parse_drag(drag)
+
+        if isinstance(position, (str, sympy.Expr)):
+            raise DimensionError(
+                f"position must be a sequence of three expressions [p_x, p_y, p_z]; "
+                f"got the single expression {position!r}."
+            )
+        try:
+            components = list(position)
+        except TypeError as exc:
+            raise DimensionError(
+                f"position must be a sequence of three expressions [p_x, p_y, p_z]; "
+                f"got {position!r}."
+            ) from exc
+        if len(components) != 3:
+            raise DimensionError(
+                f"position must have three components [p_x, p_y, p_z]; got {len(components)}: "
+                f"{position!r}."
+            )
+        if isinstance(yaw, (list, tuple, np.ndarray, sympy.MatrixBase)):
+            raise DimensionError(
+                f"yaw must be a single expression in t (the heading in rad); got {yaw!r}."
+            )
+
+        p0 = tuple(_parse(f"position[{i}]", c) for i, c in enumerate(components))
+        psi0 = _parse("yaw", yaw)
+
+        p_exprs: list[tuple[sympy.Expr, ...]] = [p0]
+        for _ in range(_MAX_POSITION_ORDER):
+            p_exprs.append(tuple(sympy.diff(e, _T) for e in p_exprs[-1]))
+        yaw_exprs: list[sympy.Expr] = [psi0]
+        for _ in range(_MAX_YAW_ORDER):
+            yaw_exprs.append(sympy.diff(yaw_exprs[-1], _T))
+
+        g_sym = sympy.Float(g_value)
+        d_sym = [sympy.Float(float(d)) for d in drag_value]
+        v_e, a_e = p_exprs[1], p_exprs[2]
+        thrust_vector = tuple(
+            (g_sym if i == 2 else sympy.Integer(0)) - d_sym[i] * v_e[i] - a_e[i] for i in range(3)
+        )
+        thrust = sympy.sqrt(sum((c**2 for c in thrust_vector), sympy.Integer(0)))
+
+        set_(self, "_g", g_value)
+        set_(self, "_drag", drag_value)
+        set_(self, "_p_exprs", tuple(p_exprs))
+        set_(self, "_yaw_exprs", tuple(yaw_exprs))
+        set_(self, "_thrust_vector_expr", thrust_vector)
+        set_(self, "_thrust_expr", thrust)
+        set_(
+            self,
+            "_p_funcs",
+            tuple(sympy.lambdify(_T, list(e), modules="numpy") for e in p_exprs),
+        )
+        set_(
+            self,
+            "_yaw_funcs",
+            tuple(sympy.lambdify(_T, [e], modules="numpy") for e in yaw_exprs),
+        )
+
+    # ------------------------------------------------------------------ immutability
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"FlatReference is immutable; cannot set {name!r}.")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"FlatReference is immutable; cannot delete {name!r}.")
+
+    def __repr__(self) -> str:
+        p = ", ".join(repr(str(e)) for e in self._p_exprs[0])
+        return (
+            f"FlatReference([{p}], {str(self._yaw_exprs[0])!r}, g={self._g!r}, "
+            f"drag={tuple(float(d) for d in self._drag)!r})"
+        )
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def paper(cls) -> FlatReference:
+        """The reference trajectory of the paper.
+
+        ``p̄(t) = [2 cos 4t, 2 sin 4t, −10 + 2 sin 2t]`` (m), ``ψ̄(t) = 0.2 t``
+        (rad), ``g = 9.81`` m/s², ``drag = (0.26, 0.28, 0.42)`` 1/s.
+
+        Returns
+        -------
+        FlatReference
+            The paper's reference.
+        """
+        return cls(
+            ["2*cos(4*t)", "2*sin(4*t)", "-10 + 2*sin(2*t)"],
+            "0.2*t",
+            g=9.81,
+            drag=(0.26, 0.28, 0.42),
+        )
+
+    # ------------------------------------------------------------------ symbolic
+    @property
+    def position_expr(self) -> tuple[sympy.Expr, sympy.Expr, sympy.Expr]:
+        """tuple of 3 sympy.Expr: the reference position ``p̄(t)`` (m)."""
+        p = self._p_exprs[0]
+        return (p[0], p[1], p[2])
+
+    @property
+    def yaw_expr(self) -> sympy.Expr:
+        """sympy.Expr: the reference heading ``ψ̄(t)`` (rad)."""
+        return self._yaw_exprs[0]
+
+    @property
+    def thrust_expr(self) -> sympy.Expr:
+        """sympy.Expr: the reference thrust ``T̄(t) = ‖g z_G − D v̄ − ā‖`` (m/s²)."""
+        return self._thrust_expr
+
+    @property
+    def thrust_vector_expr(self) -> tuple[sympy.Expr, sympy.Expr, sympy.Expr]:
+        """tuple of 3 sympy.Expr: the thrust vector ``g z_G − D v̄ − ā = T̄ z̄_B`` (m/s²)."""
+        f = self._thrust_vector_expr
+        return (f[0], f[1], f[2])
+
+    @property
+    def time_symbol(self) -> sympy.Symbol:
+        """sympy.Symbol: the real symbol ``t`` of every expression."""
+        return _T
+
+    @property
+    def g(self) -> float:
+        """float: the gravitational acceleration (m/s²)."""
+        return self._g
+
+    @property
+    def drag(self) -> FloatArray:
+        """numpy.ndarray, shape (3,): the drag diagonal ``(d_x, d_y, d_z)`` (1/s), read-only."""
+        return self._drag
+
+    def derivative_expr(self, order: int) -> tuple[sympy.Expr, sympy.Expr, sympy.Expr]:
+        """The symbolic derivative ``d^order p̄ / dt^order``.
+
+        Parameters
+        ----------
+        order : int
+            Derivative order, ``0 <= order <= 4``.
+
+        Returns
+        -------
+        tuple of 3 sympy.Expr
+            The three components.
+        """
+        e = self._p_exprs[self._check_order(order, _MAX_POSITION_ORDER, "order")]
+        return (e[0], e[1], e[2])
+
+    def yaw_derivative_expr(self, order: int) -> sympy.Expr:
+        """The symbolic derivative ``d^order ψ̄ / dt^order``.
+
+        Parameters
+        ----------
+        order : int
+            Derivative order, ``0 <= order <= 2``.
+
+        Returns
+        -------
+        sympy.Expr
+            The derivative of the heading.
+        """
+        return self._yaw_exprs[self._check_order(order, _MAX_YAW_ORDER, "order")]
+
+    # ------------------------------------------------------------------ numeric core
+    @staticmethod
+    def _check_order(order: Any, maximum: int, name: str) -> int:
+        if isinstance(order, bool) or not isinstance(order, (int, np.integer)):
+            raise InvalidParameterError(
+                f"{name} must be an integer between 0 and {maximum}; got {order!r}."
+            )
+        if not 0 <= int(order) <= maximum:
+            raise InvalidParameterError(
+                f"{name} must be between 0 and {maximum}; got {int(order)}."
+            )
+        return int(order)
+
+    @staticmethod
+    def _run(
+        func: _Compiled,
+        exprs: Sequence[sympy.Expr],
+        times: FloatArray,
+        quantity: str,
+        labels: Sequence[str],
+    ) -> FloatArray:
+        """Evaluate a compiled list of expressions; shape (n, k), finite and real."""
+        n, k = times.shape[0], len(exprs)
+        out = np.empty((n, k), dtype=np.float64)
+        with np.errstate(all="ignore"):
+            try:
+                values = func(times)
+            except Exception as exc:
+                raise ExpressionError(
+                    f"cannot evaluate the {quantity} {[str(e) for e in exprs]}: "
+                    f"{type(exc).__name__}: {exc}"
+                ) from exc
+            for j, val in enumerate(values):
+                arr = np.asarray(val)
+                if np.iscomplexobj(arr):
+                    arr = np.broadcast_to(arr, (n,))
+                    imag = np.abs(arr.imag)
+                    bad_imag = imag > _IMAG_TOL * np.maximum(1.0, np.abs(arr.real))
+                    if np.any(bad_imag):
+                        i = int(np.argmax(bad_imag))
+                        raise ExpressionError(
+                            f"the {quantity} is complex at t = {float(times[i])!r}: "
+                            f"{labels[j]} = {complex(arr[i])!r} (expression {exprs[j]!s}). "
+                            f"The reference must be real-valued."
+                        )
+                    arr = arr.real
+                out[:, j] = arr
+        finite = np.isfinite(out)
+        if not np.all(finite):
+            i, j = (int(x) for x in np.argwhere(~finite)[0])
+            raise ExpressionError(
+                f"the {quantity} is not finite at t = {float(times[i])!r}: {labels[j]} = "
+                f"{out[i, j]!r} (expression {exprs[j]!s}). Restrict t to the domain of the "
+                f"expression or change the expression."
+            )
+        return out
+
+    def _derivative(self, order: int, times: FloatArray) -> FloatArray:
+        name = _POSITION_NAMES[order]
+        return self._run(
+            self._p_funcs[order],
+            self._p_exprs[order],
+            times,
+            name,
+            [f"{name}[{i}]" for i in range(3)],
+        )
+
+    def _yaw_derivative(self, order: int, times: FloatArray) -> FloatArray:
+        name = _YAW_NAMES[order]
+        return self._run(
+            self._yaw_funcs[order], [self._yaw_exprs[order]], times, name, [name]
+        )[:, 0]
+
+    def _thrust_vector(self, times: FloatArray) -> FloatArray:
+        v = self._derivative(1, times)
+        a = self._derivative(2, times)
+        f = -self._drag * v - a
+        f[:, 2] += self._g
+        return f
+
+    def _z_body(self, times: FloatArray) -> FloatArray:
+        f = self._thrust_vector(times)
+        thrust = np.linalg.norm(f, axis=1)
+        low = thrust <= _THRUST_TOL * self._g
+        if np.any(low):
+            i = int(np.argmax(low))
+            raise ExpressionError(
+                f"the reference is in free fall at t = {float(times[i])!r}: thrust "
+                f"T = ||g z_G - D v - a|| = {float(thrust[i])!r} <= {_THRUST_TOL * self._g:.3g}, "
+                f"so the thrust axis z_B (and the attitude) is undefined there. Change the "
+                f"reference so that g z_G - D v - a never vanishes."
+            )
+        return f / thrust[:, None]
+
+    # ------------------------------------------------------------------ public numeric API
+    def derivative(self, order: int, t: npt.ArrayLike) -> FloatArray:
+        """The ``order``-th time derivative of the reference position.
+
+        Parameters
+        ----------
+        order : int
+            ``0`` position, ``1`` velocity, ``2`` acceleration, ``3`` jerk,
+            ``4`` snap.
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3)
+            ``d^order p̄ / dt^order`` at each time.
+
+        Raises
+        ------
+        InvalidParameterError
+            ``order`` is not an integer in ``0..4``.
+        ExpressionError
+            The derivative is not finite (or not real) at some time.
+        """
+        k = self._check_order(order, _MAX_POSITION_ORDER, "order")
+        return self._derivative(k, _as_times(t))
+
+    def position(self, t: npt.ArrayLike) -> FloatArray:
+        """The reference position ``p̄(t)`` (m).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3)
+        """
+        return self._derivative(0, _as_times(t))
+
+    def velocity(self, t: npt.ArrayLike) -> FloatArray:
+        """The reference velocity ``v̄(t) = dp̄/dt`` (m/s).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3)
+        """
+        return self._derivative(1, _as_times(t))
+
+    def acceleration(self, t: npt.ArrayLike) -> FloatArray:
+        """The reference acceleration ``ā(t) = d²p̄/dt²`` (m/s²).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3)
+        """
+        return self._derivative(2, _as_times(t))
+
+    def jerk(self, t: npt.ArrayLike) -> FloatArray:
+        """The reference jerk ``d³p̄/dt³`` (m/s³).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3)
+        """
+        return self._derivative(3, _as_times(t))
+
+    def snap(self, t: npt.ArrayLike) -> FloatArray:
+        """The reference snap ``d⁴p̄/dt⁴`` (m/s⁴).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3)
+        """
+        return self._derivative(4, _as_times(t))
+
+    def yaw(self, t: npt.ArrayLike) -> FloatArray:
+        """The reference heading ``ψ̄(t)`` (rad).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n,)
+        """
+        return self._yaw_derivative(0, _as_times(t))
+
+    def yaw_rate(self, t: npt.ArrayLike) -> FloatArray:
+        """The heading rate ``dψ̄/dt`` (rad/s).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n,)
+        """
+        return self._yaw_derivative(1, _as_times(t))
+
+    def yaw_acceleration(self, t: npt.ArrayLike) -> FloatArray:
+        """The heading acceleration ``d²ψ̄/dt²`` (rad/s²).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n,)
+        """
+        return self._yaw_derivative(2, _as_times(t))
+
+    def thrust_vector(self, t: npt.ArrayLike) -> FloatArray:
+        """The thrust vector ``g z_G − D v̄ − ā = T̄ z̄_B`` (m/s²).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3)
+        """
+        return self._thrust_vector(_as_times(t))
+
+    def thrust(self, t: npt.ArrayLike) -> FloatArray:
+        """The mass-normalised reference thrust ``T̄ = ‖g z_G − D v̄ − ā‖`` (m/s²).
+
+        ``T̄ >= 0`` is defined everywhere; ``T̄ = 0`` (free fall) is not an
+        error here, only in :meth:`z_body` and :meth:`rotation`.
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n,)
+        """
+        return np.linalg.norm(self._thrust_vector(_as_times(t)), axis=1)
+
+    def z_body(self, t: npt.ArrayLike) -> FloatArray:
+        """The reference thrust axis ``z̄_B = (g z_G − D v̄ − ā) / T̄`` (unit vector).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3)
+
+        Raises
+        ------
+        ExpressionError
+            ``T̄ <= 1e-9 g`` at some time (free fall: ``z_B`` undefined), or
+            an expression is not finite.
+        """
+        return self._z_body(_as_times(t))
+
+    def rotation(self, t: npt.ArrayLike) -> FloatArray:
+        """The reference attitude ``R̄ = [x̄_B ȳ_B z̄_B]`` in SO(3).
+
+        ``y_c = [−sin ψ̄, cos ψ̄, 0]``, ``x̄_B = (y_c × z̄_B)/‖y_c × z̄_B‖``,
+        ``ȳ_B = z̄_B × x̄_B``; the body axes are the columns.
+
+        Parameters
+        ----------
+        t : float or array_like, shape (n,)
+            Times (s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3, 3)
+            ``R̄[k, :, j]`` is body axis ``j`` at time ``t[k]``, in world
+            coordinates.
+
+        Raises
+        ------
+        ExpressionError
+            Free fall (``T̄ <= 1e-9 g``), the heading singularity
+            ``‖y_c × z̄_B‖ < 1e-9`` (``z̄_B`` horizontal along ``±y_c``), or
+            an expression is not finite.
+        """
+        times = _as_times(t)
+        z = self._z_body(times)
+        psi = self._yaw_derivative(0, times)
+        y_c = np.stack([-np.sin(psi), np.cos(psi), np.zeros_like(psi)], axis=1)
+        x = np.cross(y_c, z)
+        norm = np.linalg.norm(x, axis=1)
+        low = norm < _HEADING_TOL
+        if np.any(low):
+            i = int(np.argmax(low))
+            raise ExpressionError(
+                f"the heading construction is singular at t = {float(times[i])!r}: z_B = "
+                f"{z[i].tolist()} is horizontal along y_c = [-sin(yaw), cos(yaw), 0] "
+                f"(yaw = {float(psi[i])!r}), ||y_c x z_B|| = {float(norm[i]):.3g} < "
+                f"{_HEADING_TOL:g}, so x_B is undefined. Change the yaw or the position "
+                f"reference near this time."
+            )
+        x /= norm[:, None]
+        y = np.cross(z, x)
+        return np.stack([x, y, z], axis=2)

@@ -1,0 +1,285 @@
+"""The certificate: every quantity against its definition, every check able to fail."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+import mpccert
+from mpccert import (
+    CertificateError,
+    DimensionError,
+    InvalidParameterError,
+    OuterLoopModel,
+    ThrustMargin,
+    certify,
+    cube,
+    dodecahedron,
+)
+from mpccert.certificate import Check, lambda_value, theta_bound
+from mpccert.layout import per_axis_to_block
+
+
+class ConstantThrust:
+    """A fake reference with a chosen thrust profile (hover-like)."""
+
+    g = 9.81
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def thrust(self, t):
+        return self.fn(np.atleast_1d(np.asarray(t, dtype=float)))
+
+
+def _by_name(checks, fragment):
+    found = [c for c in checks if fragment in c.name]
+    assert len(found) == 1, [c.name for c in checks]
+    return found[0]
+
+
+# ---------------------------------------------------------------- quantities
+
+
+def test_paper_certificate_holds(paper_certificate):
+    c = paper_certificate
+    assert c.holds, c.to_text()
+    assert len(c.checks) >= 18
+
+
+def test_kappa_and_gain_definitions(paper_certificate):
+    c = paper_certificate
+    G = c.B_d.T @ c.M_c @ c.B_d
+    assert c.kappa_sup == pytest.approx(1 / np.linalg.eigvalsh(G)[-1], rel=1e-12)
+    # eq. (kappa) is strict: kappa B' M_c B < I
+    assert np.linalg.eigvalsh(np.eye(3) - c.kappa * G)[0] > 0
+    np.testing.assert_allclose(c.K, -c.kappa * c.B_d.T @ c.M_c @ c.A_d, rtol=0, atol=1e-14)
+
+
+def test_mq_solves_eq_mq(paper_certificate):
+    c = paper_certificate
+    Acl = c.A_d + c.B_d @ c.K
+    assert np.max(np.abs(np.linalg.eigvals(Acl))) < 1
+    np.testing.assert_allclose(Acl.T @ c.M_q @ Acl - c.M_q, -np.eye(12), atol=1e-9)
+    assert np.linalg.eigvalsh(c.M_q)[0] > 0
+
+
+@pytest.mark.parametrize("method", ["lyapunov", "sdp"])
+def test_mc_satisfies_eq_mc_both_methods(paper, method):
+    c = paper.certify(mc_method=method)
+    L = c.A_d.T @ c.M_c @ c.A_d - c.M_c
+    eig = np.linalg.eigvalsh(0.5 * (L + L.T))
+    assert eig[-1] <= 1e-8 * np.linalg.eigvalsh(c.M_c)[-1]
+    assert np.linalg.eigvalsh(c.M_c)[0] == pytest.approx(1.0)
+    assert c.holds, c.to_text()
+
+
+def test_rho_star_lemma4_formulas(paper_certificate):
+    c = paper_certificate
+    a, b = c.model.alpha, c.model.beta
+    r = c.rho_k
+    assert c.bounds.rho_tilde_plus_min == pytest.approx(np.min(r[1:] - (a + b) * r[:-1]) / (1 - a - b), rel=1e-12)
+    assert c.bounds.rho_bar_plus_min == pytest.approx(np.min(r[1:] - a * r[:-1]) / (1 - a), rel=1e-12)
+    assert c.bounds.rho_min == pytest.approx(np.min(r), rel=1e-15)
+    assert c.rho_star == min(c.bounds.rho_tilde_plus_min, c.bounds.rho_bar_plus_min, c.bounds.rho_min)
+    assert c.u_max == pytest.approx(c.rho_star / math.sqrt(3), rel=1e-14)
+
+
+def test_rho_k_covers_run_plus_horizon(paper, paper_certificate):
+    m = paper.margin()
+    assert paper_certificate.rho_k.size == m.steps + paper_certificate.horizon == 500 + 20
+
+
+def test_lu_lambda_theta_definitions(paper_certificate):
+    c = paper_certificate
+    assert c.L_u * c.u_max == pytest.approx(1.01)
+    sigma = np.linalg.svd(c.A_d.T @ c.M_q @ c.B_d, compute_uv=False)[0]
+    lam = 2 * c.kappa * c.L_u * sigma / math.sqrt(np.linalg.eigvalsh(c.M_c)[0])
+    assert c.lam == pytest.approx(lam, rel=1e-12)
+    # eq. (theta) written literally
+    k2 = c.kappa**2 * c.A_d.T @ c.M_c @ c.B_d @ c.R @ c.B_d.T @ c.M_c @ c.A_d
+    assert c.theta >= np.linalg.eigvalsh(c.Q + k2)[-1] - 1e-12
+
+
+def test_theta_bound_nondiagonal_R_covers_saturation():
+    rng = np.random.default_rng(3)
+    Q = np.eye(4)
+    K = rng.normal(size=(2, 4))
+    Rm = np.array([[1.0, 0.9], [0.9, 1.0]])
+    theta = theta_bound(Q, Rm, K)
+    u_max = 0.3
+    for _ in range(2000):
+        x = rng.normal(size=4) * rng.uniform(0.01, 10)
+        s = np.clip(K @ x, -u_max, u_max)
+        assert x @ Q @ x + s @ Rm @ s <= theta * (x @ x) + 1e-9
+    # ... and the paper's formula alone does NOT cover a non-diagonal R:
+    paper_theta = np.linalg.eigvalsh(Q + K.T @ Rm @ K)[-1]
+    worst = 0.0
+    for _ in range(20000):
+        x = rng.normal(size=4)
+        s = np.clip(K @ x, -u_max, u_max)
+        worst = max(worst, (x @ Q @ x + s @ Rm @ s) - paper_theta * (x @ x))
+    assert theta >= paper_theta
+
+
+def test_terminal_cost_and_fallback(paper_certificate):
+    c = paper_certificate
+    x = np.linspace(-1, 1, 12)
+    v = c.terminal_cost(x)
+    assert v == pytest.approx(c.theta * (x @ c.M_q @ x + c.lam * (x @ c.M_c @ x) ** 1.5))
+    u = c.saturated_gain(100 * x)
+    assert np.all(np.abs(u) <= c.u_max)
+    assert dodecahedron().contains(u, c.rho_star, tol=1e-12)
+
+
+def test_cube_polytope_certificate(paper):
+    m, margin = paper.model(), paper.margin()
+    c = certify(m, margin, cube(), np.eye(12), np.eye(3), 20)
+    assert c.holds
+    assert c.u_max == pytest.approx(c.rho_star / math.sqrt(3))
+    assert c.polytope.name == "cube"
+
+
+# ---------------------------------------------------------------- checks fail
+
+
+def test_hgamma_violation_is_a_failing_check_with_worst_k(paper):
+    model = OuterLoopModel(drag=[0.26, 0.28, 0.42], gamma=0.5, h=0.05)
+    c = certify(model, paper.margin(), dodecahedron(), per_axis_to_block(np.diag([100, 1, 1, 1] * 3)), [0.01, 0.01, 0.1], 20)
+    assert not c.holds
+    hg = _by_name(c.checks, "h/gamma")
+    assert not hg.holds and hg.margin < 0
+    assert hg.value == pytest.approx(np.min(c.rho_k[1:] / c.rho_k[:-1]))
+    assert c.hgamma.worst_k == int(np.argmin(c.rho_k[1:] / c.rho_k[:-1]))
+    assert not _by_name(c.checks, "rho* > 0").holds
+    assert math.isnan(c.L_u) and math.isnan(c.lam)
+    with pytest.raises(CertificateError, match="h/gamma"):
+        c.verify(strict=True)
+
+
+@pytest.mark.parametrize(
+    "change, fragment",
+    [
+        (lambda c: {"M_c": c.M_c - 2 * np.eye(12)}, "M_c positive definite"),
+        (lambda c: {"M_c": np.eye(12)}, "A_d' M_c A_d - M_c"),
+        (lambda c: {"kappa": 1.5 * c.kappa_sup}, "kappa lambda_max"),
+        (lambda c: {"K": 2 * c.K}, "K = -kappa"),
+        (lambda c: {"M_q": c.M_q + np.eye(12)}, "M_q (A_d+B_d K)"),
+        (lambda c: {"L_u": 0.99 / c.u_max}, "L_u u_max > 1"),
+        (lambda c: {"lam": 0.5 * c.lam}, "lambda equals"),
+        (lambda c: {"theta": 0.9 * c.theta_min}, "Theta >="),
+        (lambda c: {"u_max": 1.1 * c.u_max}, "saturation cube"),
+        (lambda c: {"rho_k": np.r_[c.rho_k[:10], 0.5 * c.rho_k[10:]]}, "h/gamma condition"),
+        (lambda c: {"rho_k": np.r_[c.rho_k[:10], -1.0, c.rho_k[11:]]}, "reference feasible"),
+    ],
+)
+def test_verify_catches_each_tampered_quantity(paper_certificate, change, fragment):
+    good = paper_certificate
+    assert _by_name(good.verify(), fragment).holds
+    bad = dataclasses.replace(good, **change(good))
+    check = _by_name(bad.verify(), fragment)
+    assert not check.holds, check
+    with pytest.raises(CertificateError):
+        bad.verify(strict=True)
+
+
+def test_verify_recomputes_identically(paper_certificate):
+    again = paper_certificate.verify(strict=True)
+    assert [c.name for c in again] == [c.name for c in paper_certificate.checks]
+    for a, b in zip(again, paper_certificate.checks):
+        assert a.holds == b.holds
+        assert a.value == pytest.approx(b.value, rel=1e-9, abs=1e-15)
+
+
+def test_lu_factor_at_most_one_fails_theorem3(paper):
+    c = paper.certify(lu_factor=1.0)
+    assert not _by_name(c.checks, "L_u u_max > 1").holds  # strict inequality
+
+
+def test_check_compare_relations():
+    assert Check.compare("a", "e", 1.0, "<", 1.0).holds is False
+    assert Check.compare("a", "e", 1.0, "<=", 1.0).holds is True
+    assert Check.compare("a", "e", 2.0, ">", 1.0).margin == 1.0
+    assert Check.compare("a", "e", float("nan"), ">", 1.0).holds is False
+
+
+def test_lambda_value_formula():
+    rng = np.random.default_rng(0)
+    A, B = rng.normal(size=(4, 4)), rng.normal(size=(4, 2))
+    Mq, Mc = np.eye(4) * 2, np.diag([4.0, 5, 6, 7])
+    sigma = np.linalg.svd(A.T @ Mq @ B, compute_uv=False)[0]
+    assert lambda_value(0.3, 2.0, A, B, Mq, Mc) == pytest.approx(2 * 0.3 * 2.0 * sigma / 2.0)
+
+
+# ---------------------------------------------------------------- renderings
+
+
+def test_to_dict_has_required_keys_and_is_json(paper_certificate):
+    d = json.loads(paper_certificate.to_json())
+    for key in [
+        "A_d", "B_d", "M_c", "M_q", "K", "kappa", "kappa_sup", "L_u", "lambda", "theta",
+        "rho_star", "u_max", "rho_min", "rho_tilde_plus_min", "rho_bar_plus_min", "hgamma", "checks",
+    ]:
+        assert key in d
+    assert set(d["hgamma"]) >= {"holds", "worst_k", "min_ratio", "bound"}
+    assert all(set(c) >= {"name", "equation", "value", "bound", "holds"} for c in d["checks"])
+    assert np.allclose(d["M_c"], paper_certificate.M_c)
+
+
+def test_text_and_markdown_list_every_check(paper_certificate):
+    text, md = paper_certificate.to_text(), paper_certificate.to_markdown()
+    for c in paper_certificate.checks:
+        assert c.name in text and c.name in md
+    assert "All checks hold." in text
+
+
+def test_json_of_failing_certificate_has_no_bare_nan(paper):
+    model = OuterLoopModel(drag=[0.26, 0.28, 0.42], gamma=0.5, h=0.05)
+    c = certify(model, paper.margin(), dodecahedron(), np.eye(12), np.eye(3))
+    text = c.to_json()
+    d = json.loads(text)
+    assert "NaN" not in text and "Infinity" not in text
+    assert d["L_u"] is None and d["lambda"] is None
+
+
+# ---------------------------------------------------------------- bad input
+
+
+def test_bad_inputs(paper):
+    m, margin, poly = paper.model(), paper.margin(), dodecahedron()
+    with pytest.raises(DimensionError, match="Q"):
+        certify(m, margin, poly, np.eye(11), np.eye(3))
+    with pytest.raises(InvalidParameterError, match="positive definite"):
+        certify(m, margin, poly, -np.eye(12), np.eye(3))
+    with pytest.raises(InvalidParameterError, match="symmetric"):
+        certify(m, margin, poly, np.eye(12) + np.triu(np.ones((12, 12)), 1), np.eye(3))
+    with pytest.raises(mpccert.NonFiniteError, match="R"):
+        certify(m, margin, poly, np.eye(12), [1.0, np.nan, 1.0])
+    with pytest.raises(InvalidParameterError, match="horizon"):
+        certify(m, margin, poly, np.eye(12), np.eye(3), 50)
+    with pytest.raises(InvalidParameterError, match="kappa_fraction"):
+        certify(m, margin, poly, np.eye(12), np.eye(3), kappa_fraction=1.0)
+    with pytest.raises(InvalidParameterError, match="mc_method"):
+        certify(m, margin, poly, np.eye(12), np.eye(3), mc_method="magic")  # type: ignore[arg-type]
+    with pytest.raises(InvalidParameterError, match="layout"):
+        certify(m, margin, poly, np.eye(12), np.eye(3), Q_layout="axis")
+    other = OuterLoopModel(drag=[0.26, 0.28, 0.42], gamma=0.1, h=0.1)
+    with pytest.raises(InvalidParameterError, match="model.h"):
+        certify(other, margin, poly, np.eye(12), np.eye(3))
+    with pytest.raises(InvalidParameterError, match="OuterLoopModel"):
+        certify("model", margin, poly, np.eye(12), np.eye(3))  # type: ignore[arg-type]
+
+
+def test_fake_reference_certificate_with_constant_thrust():
+    ref = ConstantThrust(lambda t: np.full_like(t, 20.0))
+    margin = ThrustMargin(ref, 30.0, 1.0, 0.05, duration=1.0, horizon=5)
+    assert np.allclose(margin.rho_k, 10.0)
+    m = OuterLoopModel(drag=[0.3, 0.3, 0.3], gamma=0.1, h=0.05)
+    c = certify(m, margin, dodecahedron(), np.eye(12), np.eye(3))
+    # constant rho: rho~+ = rho-+ = rho, so rho* = rho
+    assert c.rho_star == pytest.approx(10.0)
+    assert c.holds

@@ -1,0 +1,110 @@
+"""The command line: output, JSON keys, exit statuses, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mpccert.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_certify_bundled_paper_text(capsys):
+    code, out, err = run(capsys, "certify", "--scenario", "paper")
+    assert code == 0, err
+    for word in ["rho*", "kappa", "L_u", "lambda", "Theta", "h/gamma", "Checks", "All checks hold."]:
+        assert word in out
+    assert err == ""
+
+
+def test_certify_json_keys(capsys):
+    code, out, _ = run(capsys, "certify", "--scenario", "paper", "--json")
+    assert code == 0
+    d = json.loads(out)
+    for key in ["A_d", "B_d", "M_c", "M_q", "K", "kappa", "kappa_sup", "L_u", "lambda", "theta",
+                "rho_star", "u_max", "rho_min", "rho_tilde_plus_min", "rho_bar_plus_min", "hgamma", "checks"]:
+        assert key in d, key
+    assert set(d["hgamma"]) >= {"holds", "worst_k", "min_ratio", "bound"}
+    assert all(set(c) >= {"name", "equation", "value", "bound", "holds"} for c in d["checks"])
+
+
+def test_file_equals_bundled(capsys):
+    _, a, _ = run(capsys, "certify", "--scenario", "paper", "--json")
+    _, b, _ = run(capsys, "certify", str(ROOT / "examples" / "paper.toml"), "--json")
+    da, db = json.loads(a), json.loads(b)
+    for d in (da, db):
+        d.pop("timings")
+    assert da == db
+
+
+def test_sdp_method(capsys):
+    code, out, _ = run(capsys, "certify", "--scenario", "paper", "--json", "--mc-method", "sdp")
+    assert code == 0
+    assert json.loads(out)["mc_method"] == "sdp"
+
+
+def test_hgamma_failure_exits_1_and_names_worst_k(capsys, tmp_path):
+    text = (ROOT / "examples" / "paper.toml").read_text().replace("gamma = 0.1 ", "gamma = 0.5 ")
+    f = tmp_path / "slow_filter.toml"
+    f.write_text(text)
+    code, out, _ = run(capsys, "certify", str(f))
+    assert code == 1
+    assert "FAIL h/gamma condition" in out
+    assert "h/gamma worst k" in out
+    code, out, _ = run(capsys, "certify", str(f), "--json")
+    assert code == 1
+    d = json.loads(out)
+    assert d["hgamma"]["holds"] is False and isinstance(d["hgamma"]["worst_k"], int)
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["certify"], "either a scenario file or --scenario"),
+        (["certify", "x.toml", "--scenario", "paper"], "either a scenario file or --scenario"),
+        (["certify", "does-not-exist.toml"], "cannot read scenario file"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(capsys, argv, fragment):
+    code, _, err = run(capsys, *argv)
+    assert code == 2
+    assert fragment in err
+    assert len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err
+
+
+def test_argparse_errors_exit_2_one_line():
+    for argv in (["frobnicate"], ["certify", "--scenario", "nope"], []):
+        proc = subprocess.run([sys.executable, "-m", "mpccert", *argv], capture_output=True, text=True)
+        assert proc.returncode == 2
+        assert proc.stderr.strip().startswith("mpccert: error:")
+        assert "Traceback" not in proc.stderr
+
+
+def test_bad_scenario_value_exits_2(capsys, tmp_path):
+    text = (ROOT / "examples" / "paper.toml").read_text().replace("T_max = 45.21", "T_max = 36.0")
+    f = tmp_path / "weak.toml"
+    f.write_text(text)
+    code, out, err = run(capsys, "certify", str(f))
+    assert code == 2 and out == ""
+    assert "infeasible" in err and "first at t =" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_unknown_key_exits_2(capsys, tmp_path):
+    text = (ROOT / "examples" / "paper.toml").read_text().replace("h = 0.05", "hh = 0.05")
+    f = tmp_path / "typo.toml"
+    f.write_text(text)
+    code, _, err = run(capsys, "certify", str(f))
+    assert code == 2 and "outer_loop.hh" in err

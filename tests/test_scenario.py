@@ -1,0 +1,139 @@
+"""Scenario files: validation, defaults, and the bundled paper scenario."""
+
+from __future__ import annotations
+
+import copy
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpccert import ScenarioError, load_scenario, paper_scenario
+from mpccert.errors import InfeasibleReferenceError, InvalidParameterError, MpcCertError
+from mpccert.layout import per_axis_to_block
+from mpccert.scenario import SCHEMA, bundled_text, parse_scenario
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _paper_dict():
+    return tomllib.loads(bundled_text("paper"))
+
+
+def test_examples_paper_toml_is_the_bundled_scenario():
+    assert (ROOT / "examples" / "paper.toml").read_text(encoding="utf-8") == bundled_text("paper")
+
+
+def test_file_and_bundled_give_same_certificate(paper_certificate):
+    c = load_scenario(ROOT / "examples" / "paper.toml").certify()
+    np.testing.assert_array_equal(c.M_c, paper_certificate.M_c)
+    assert c.rho_star == paper_certificate.rho_star
+    assert [k.holds for k in c.checks] == [k.holds for k in paper_certificate.checks]
+
+
+def test_paper_values_as_printed(paper):
+    assert paper["outer_loop.h"] == 0.05 and paper["outer_loop.gamma"] == 0.1
+    assert paper["outer_loop.horizon"] == 20
+    assert paper["vehicle.T_max"] == 45.21
+    assert paper["vehicle.drag"] == (0.26, 0.28, 0.42)
+    assert paper["duration"] == 25.0
+
+
+def test_paper_Q_is_read_per_axis(paper_certificate):
+    # Decision (docs/paper-notes.md): the printed Q is per-axis [p v a eta] x, y, z.
+    Q = paper_certificate.Q
+    np.testing.assert_array_equal(np.diag(Q)[:3], [100, 100, 80])
+    np.testing.assert_array_equal(np.diag(Q)[3:], np.ones(9))
+    np.testing.assert_array_equal(Q, per_axis_to_block(np.diag([100, 1, 1, 1, 100, 1, 1, 1, 80, 1, 1, 1])))
+
+
+def test_defaults_filled(paper):
+    d = _paper_dict()
+    del d["certificate"]
+    s = parse_scenario(d)
+    assert s["certificate.mc_method"] == SCHEMA["certificate"]["mc_method"].default
+    assert s["certificate.kappa_fraction"] == 0.5
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda d: d["outer_loop"].update(hh=0.1), r"unknown key\(s\) outer_loop.hh"),
+        (lambda d: d.update(durration=3.0), r"unknown key\(s\) durration"),
+        (lambda d: d.update(solver={"x": 1}), r"unknown section\(s\) \[solver\]"),
+        (lambda d: d["outer_loop"].pop("Q_layout"), "missing required key outer_loop.Q_layout"),
+        (lambda d: d.pop("duration"), "missing required key duration"),
+        (lambda d: d["outer_loop"].update(h="0.05"), "outer_loop.h must be a number"),
+        (lambda d: d["outer_loop"].update(horizon=20.5), "outer_loop.horizon must be an integer"),
+        (lambda d: d["vehicle"].update(drag=[0.1, 0.2]), "vehicle.drag must be a list of 3 numbers"),
+        (lambda d: d["reference"].update(position=["t", "t"]), "reference.position must be a list of 3 strings"),
+        (lambda d: d["outer_loop"].update(Q=[1] * 11), "outer_loop.Q must be a list of 12 numbers"),
+        (lambda d: d["outer_loop"].update(Q_layout="axis"), "Q_layout must be 'block' or 'per-axis'"),
+        (lambda d: d["outer_loop"].update(h=True), "outer_loop.h must be a number"),
+        (lambda d: d.update(vehicle=3), r"\[vehicle\] must be a table"),
+    ],
+)
+def test_validation_errors_name_the_key(edit, match):
+    d = copy.deepcopy(_paper_dict())
+    edit(d)
+    with pytest.raises(ScenarioError, match=match):
+        parse_scenario(d)
+
+
+def test_scenario_error_is_value_error():
+    with pytest.raises(ValueError):
+        parse_scenario({"name": "x"})
+
+
+@pytest.mark.parametrize(
+    "edit, error, match",
+    [
+        (lambda d: d["outer_loop"].update(h=-0.05), InvalidParameterError, "h must be > 0"),
+        (lambda d: d["outer_loop"].update(gamma=0.0), InvalidParameterError, "gamma must be > 0"),
+        (lambda d: d["vehicle"].update(drag=[0.26, -0.28, 0.42]), InvalidParameterError, r"drag\[1\]"),
+        (lambda d: d["vehicle"].update(T_max=9.0), InvalidParameterError, "T_max must exceed g"),
+        (lambda d: d["outer_loop"].update(delta=-1.0), InvalidParameterError, "delta must be >= 0"),
+        (lambda d: d["vehicle"].update(T_max=36.0), InfeasibleReferenceError, "first at t ="),
+        (lambda d: d["reference"].update(position=["2*cos(4*t)", "2*sin(4*t)", "-10 + 2*sin(2*t"]), MpcCertError, "position"),
+        (lambda d: d["reference"].update(yaw="0.2*s"), MpcCertError, "s"),
+        (lambda d: d["outer_loop"].update(polytope="sphere"), InvalidParameterError, "polytope must be one of"),
+        (lambda d: d.update(duration=25.01), InvalidParameterError, "whole number of samples"),
+    ],
+)
+def test_bad_physical_values_are_typed_errors(edit, error, match):
+    d = copy.deepcopy(_paper_dict())
+    edit(d)
+    s = parse_scenario(d, source="test.toml")
+    with pytest.raises(error, match=match) as info:
+        s.certify()
+    assert "test.toml" in str(info.value)
+
+
+def test_load_scenario_errors(tmp_path):
+    with pytest.raises(ScenarioError, match="cannot read"):
+        load_scenario(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = \n")
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        load_scenario(bad)
+
+
+def test_unknown_bundled_name():
+    with pytest.raises(ScenarioError, match="available: paper"):
+        paper_scenario("nope")
+
+
+def test_certify_override_validation(paper):
+    with pytest.raises(ScenarioError, match="unknown certificate override"):
+        paper.certify(kappa=0.3)
+
+
+def test_scenario_builds_each_object_once(paper):
+    assert paper.model() is paper.model()
+    assert paper.margin() is paper.margin()

@@ -27,7 +27,17 @@ from .errors import (
 from .layout import block_to_per_axis, per_axis_to_block, to_block
 from .margin import HGammaCondition, ThrustMargin, hgamma_condition
 from .model import OuterLoopModel
-from .polytope import Polytope, cube, dodecahedron
+from .polytope import (
+    InscribedCube,
+    Polytope,
+    cube,
+    dodecahedron,
+    icosahedron,
+    maximize_inscribed_cube,
+    octahedron,
+    polytope_by_name,
+    sphere_polytope,
+)
 from .reference import FlatReference
 from .scenario import Scenario, load_scenario, paper_scenario
 from .stability import (
@@ -55,6 +65,7 @@ __all__ = [
     "HGammaCondition",
     "InfeasibleReferenceError",
     "InputSetBounds",
+    "InscribedCube",
     "InvalidParameterError",
     "MarginalStability",
     "McResult",
@@ -78,17 +89,22 @@ __all__ = [
     "cube",
     "dodecahedron",
     "hgamma_condition",
+    "icosahedron",
     "input_set_bounds",
     "lemma2_bounds",
     "lemma3_bounds",
     "load_scenario",
     "lyapunov_mc",
+    "maximize_inscribed_cube",
     "marginal_stability",
+    "octahedron",
     "paper_scenario",
     "per_axis_to_block",
+    "polytope_by_name",
     "rho_star",
     "sdp_mc",
     "small_gain",
+    "sphere_polytope",
     "to_block",
     "__version__",
 ]

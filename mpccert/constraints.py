@@ -17,8 +17,9 @@ the filter dynamics of eqs. (ad dynamics), (eta dynamics):
 With the paper's dodecahedron rows these are exactly the paper's formulas,
 row :math:`j` carrying the sign :math:`(-1)^{j+1}`; with the cube rows they
 are the decoupled D-MPC bounds.  Coefficients are computed from
-:math:`r = h/\gamma` with ``expm1`` so that :math:`1-\alpha` and
-:math:`1-\alpha-\beta` keep full relative accuracy.
+:math:`r = h/\gamma` as :math:`1-\alpha` = ``-expm1(-r)`` and
+:math:`1-\alpha-\beta = P(2, r)` = ``gammainc(2, r)``, so that both keep
+full relative accuracy for small :math:`r`.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import scipy.special
 
 from ._validation import as_float_array, as_scalar
 from .errors import DimensionError, InvalidParameterError
@@ -52,7 +54,7 @@ def coefficients(h_over_gamma: float) -> tuple[float, float, float, float]:
     alpha = math.exp(-r)
     beta = r * alpha
     one_a = -math.expm1(-r)
-    return alpha, beta, one_a, one_a - beta
+    return alpha, beta, one_a, float(scipy.special.gammainc(2.0, r))  # 1 - e^{-r}(1 + r)
 
 
 def _rows(F: Any) -> FloatArray:

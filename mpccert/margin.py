@@ -139,12 +139,15 @@ class ThrustMargin:
 
     Notes
     -----
-    Each :math:`\rho(j)` is the true minimum over the closed interval: the
-    smallest of the dense samples is refined by bounded scalar minimisation
+    Each :math:`\rho(j)` is the minimum over the closed interval: every
+    local minimum of the dense samples (endpoints included) is refined by
+    bounded scalar minimisation
     (``scipy.optimize.minimize_scalar(method="bounded")``) on the bracket
-    around it, and the smaller of the two values is kept.  Endpoint values
-    alone would overstate :math:`\rho_{i|k}` wherever :math:`\bar T` has an
-    extremum inside the interval.
+    around it, and the smallest value found is kept.  Endpoint values alone
+    would overstate :math:`\rho_{i|k}` wherever :math:`\bar T` has an
+    extremum inside the interval.  A dip of :math:`\rho` narrower than the
+    sample spacing ``h / (samples_per_interval - 1)`` can still be missed:
+    raise ``samples_per_interval`` for references with features that fast.
     """
 
     def __init__(
@@ -194,12 +197,16 @@ class ThrustMargin:
         idx = np.argmin(values, axis=1)
         rho_k = values[np.arange(n), idx].copy()
         argmin_t = grid[np.arange(n), idx].copy()
-        for j in range(n):
-            lo = grid[j, max(idx[j] - 1, 0)]
-            hi = grid[j, min(idx[j] + 1, S - 1)]
+        # Refine around every local minimum of the samples (endpoints
+        # included), not only the smallest one: a deeper minimum may lie
+        # between two samples next to a shallower sampled one.
+        padded = np.pad(values, ((0, 0), (1, 1)), constant_values=np.inf)
+        local = (values <= padded[:, :-2]) & (values <= padded[:, 2:])
+        objective = lambda s: float(self.rho(s)[0])  # noqa: E731
+        for j, i in zip(*np.nonzero(local)):
+            lo, hi = grid[j, max(i - 1, 0)], grid[j, min(i + 1, S - 1)]
             res = scipy.optimize.minimize_scalar(
-                lambda s: float(self.rho(s)[0]), bounds=(lo, hi), method="bounded",
-                options={"xatol": xtol * self._h},
+                objective, bounds=(lo, hi), method="bounded", options={"xatol": xtol * self._h}
             )
             if res.fun < rho_k[j]:
                 rho_k[j], argmin_t[j] = float(res.fun), float(res.x)
@@ -264,6 +271,31 @@ class ThrustMargin:
                 f"horizon {self._horizon}); got k={k}, i={i}."
             )
         return float(self._rho_k[j])
+
+    @property
+    def time_invariant(self) -> bool:
+        """Whether :attr:`rho_k` was replaced by its minimum (see :meth:`to_time_invariant`)."""
+        return getattr(self, "_time_invariant", False)
+
+    def to_time_invariant(self) -> "ThrustMargin":
+        r"""A copy whose every :math:`\rho(j)` is :math:`\min_j \rho(j) = \min_t \rho(t)`.
+
+        This is the time-invariant radius of the Baseline controller (the
+        smallest ball over the whole run).  :meth:`rho` still returns the
+        true :math:`\rho(t)`, so margins along a simulation are measured
+        against the real thrust limits.
+        """
+        other = object.__new__(ThrustMargin)
+        other.__dict__.update(self.__dict__)
+        j = int(np.argmin(self._rho_k))
+        const = np.full_like(self._rho_k, self._rho_k[j])
+        at = np.full_like(self._argmin_t, self._argmin_t[j])
+        const.setflags(write=False)
+        at.setflags(write=False)
+        other._rho_k = const
+        other._argmin_t = at
+        other._time_invariant = True
+        return other
 
     def hgamma(self, gamma: float) -> HGammaCondition:
         """The h/γ condition (eq. h/gam cons) over every consecutive pair of :attr:`rho_k`."""

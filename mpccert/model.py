@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import scipy.linalg
+import scipy.special
 
 from ._validation import as_float_array, as_scalar
 from .errors import DimensionError, InvalidParameterError
@@ -54,8 +55,11 @@ def filter_coefficients(tau: Any, gamma: float) -> tuple[FloatArray, FloatArray,
         1-\alpha(\tau)-\beta(\tau),
 
     so that :math:`a_d(t_k+\tau) = \alpha(\tau)a_d(t_k) + \beta(\tau)\eta(t_k)
-    + (1-\alpha(\tau)-\beta(\tau))u_k`.  The third coefficient is computed as
-    ``-expm1(-r) - r*exp(-r)`` to avoid cancellation for small ``r = tau/gamma``.
+    + (1-\alpha(\tau)-\beta(\tau))u_k`.  The third coefficient,
+    :math:`1 - e^{-r}(1+r)` with :math:`r = \tau/\gamma`, is the regularised
+    lower incomplete gamma function :math:`P(2, r)`
+    (``scipy.special.gammainc(2, r)``), which keeps full relative accuracy
+    for small :math:`r` where the difference of the two terms would not.
 
     Parameters
     ----------
@@ -72,7 +76,7 @@ def filter_coefficients(tau: Any, gamma: float) -> tuple[FloatArray, FloatArray,
     r = np.asarray(tau, dtype=np.float64) / gamma
     alpha = np.exp(-r)
     beta = r * alpha
-    one_minus = -np.expm1(-r) - beta
+    one_minus = scipy.special.gammainc(2.0, r)
     return alpha, beta, one_minus
 
 
@@ -189,7 +193,7 @@ class OuterLoopModel:
     @property
     def one_minus_alpha_beta(self) -> float:
         r""":math:`1-\alpha-\beta`, computed without cancellation."""
-        return -math.expm1(-self.h / self.gamma) - self.beta
+        return float(scipy.special.gammainc(2.0, self.h / self.gamma))
 
     def step(self, x: Any, u: Any) -> FloatArray:
         """One sample of eq. (DT system dynamics): ``A_d @ x + B_d @ u``.

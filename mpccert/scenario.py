@@ -63,7 +63,7 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "Q": _Key("weight12", _REQUIRED, "stage state weight: 12 diagonal entries or a 12x12 matrix"),
         "Q_layout": _Key("string", _REQUIRED, "layout Q is written in: 'per-axis' or 'block'"),
         "R": _Key("weight3", _REQUIRED, "stage input weight: 3 diagonal entries or a 3x3 matrix"),
-        "polytope": _Key("string", _REQUIRED, "the set U: 'dodecahedron' (C-MPC) or 'cube' (D-MPC)"),
+        "polytope": _Key("string", _REQUIRED, "the set U: 'dodecahedron' (C-MPC), 'cube' (D-MPC), 'octahedron', 'icosahedron', 'sphere-fibonacci-<n>', 'geodesic-<f>'"),
     },
     "certificate": {
         "mc_method": _Key("string", "lyapunov", "'lyapunov' or 'sdp'"),

@@ -564,13 +564,23 @@ def small_gain(A: Any, B: Any, M_c: Any, *, kappa_fraction: float = 0.5) -> Smal
 
     Raises
     ------
-    NotMarginallyStableError
+    UncontrollableError
         If :math:`A + BK` is not Schur (then eq. Mq has no positive definite
         solution); for a controllable, marginally stable pair and a valid
         :math:`M_c` this does not happen.
+    DimensionError, InvalidParameterError
+        If ``M_c`` is not ``(n, n)`` or not positive definite.
     """
     A, B = _as_pair(A, B)
     M_c = _as_square("M_c", M_c)
+    n = A.shape[0]
+    if M_c.shape != (n, n):
+        raise DimensionError(f"M_c: expected shape ({n}, {n}) but found {M_c.shape}.")
+    lam_min = float(np.linalg.eigvalsh(0.5 * (M_c + M_c.T))[0])
+    if not lam_min > 0:
+        raise InvalidParameterError(
+            f"M_c must be positive definite (eq. Mc); its smallest eigenvalue is {lam_min:.6g}."
+        )
     frac = as_scalar("kappa_fraction", kappa_fraction, positive=True)
     if not frac < 1:
         raise InvalidParameterError(

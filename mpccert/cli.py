@@ -109,6 +109,107 @@ def _cmd_polytopes(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _parse_initial_error(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.replace(" ", "").split(",") if v != ""]
+    except ValueError:
+        raise _UsageError(f"--initial-error must be comma-separated numbers; got {text!r}") from None
+    if len(values) not in (6, 12):
+        raise _UsageError(
+            f"--initial-error takes 6 numbers (p~, v~) or 12 (p~, v~, a_d, eta) in block order; got {len(values)}"
+        )
+    return values + [0.0] * (12 - len(values))
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
+    from .simulate import initial_error_at_rest, simulate_outer_loop
+
+    scenario = _scenario(args)
+    names = list(CONTROLLERS) if args.controller == "all" else [args.controller]
+    if args.cascade:
+        return _cmd_simulate_cascade(args, scenario, names)
+    reference, margin = scenario.reference(), scenario.margin()
+    x0 = (
+        np.array(_parse_initial_error(args.initial_error)) if args.initial_error
+        else initial_error_at_rest(reference)
+    )
+    results = []
+    for name in names:
+        mpc = TrackingMPC(controller_certificate(scenario, name), backend=args.backend)
+        results.append(simulate_outer_loop(mpc, reference, margin, x0, controller=name))
+    if args.json:
+        print(json.dumps([r.summary() for r in results], indent=2))
+    else:
+        print(f"scenario: {scenario.name} ({scenario.source}); outer loop, back end {args.backend}")
+        print(f"initial error x0 = {np.array2string(x0, precision=3, separator=', ')}")
+        print(_simulation_table(results))
+        for r in results:
+            failed = [c for c in r.checks() if not c.holds]
+            for c in failed:
+                print(f"  {r.controller}: FAIL {c.name}: {c.value:.6g} {c.relation} {c.bound:.6g} ({c.equation})")
+        if all(c.holds for r in results for c in r.checks()):
+            print("All closed-loop checks hold (cost decrease, inter-sample constraints, thrust, convergence, solver).")
+    if args.plot:
+        from .plots import plot_outer_loop
+
+        try:
+            files = plot_outer_loop(results, args.plot)
+        except OSError as exc:
+            raise _UsageError(f"cannot write plots to {args.plot!r}: {exc.strerror or exc}") from exc
+        if not args.json:
+            print(f"wrote {len(files)} figures to {args.plot}")
+    ok = all(c.holds for r in results for c in r.checks())
+    return EXIT_OK if ok else EXIT_CHECK_FAILED
+
+
+def _simulation_table(results: Sequence[object]) -> str:
+    head = (f"{'controller':<10} {'rmse x':>7} {'rmse y':>7} {'rmse z':>7} {'comb.':>7} "
+            f"{'poly. m.':>9} {'ball m.':>8} {'T min':>6} {'T max':>6} {'fallb.':>6} {'inacc.':>6} {'med. ms':>7} {'wall s':>6}")
+    lines = [head, "-" * len(head)]
+    for r in results:
+        s = r.summary()  # type: ignore[attr-defined]
+        lines.append(
+            f"{s['controller']:<10} {s['rmse'][0]:>7.3f} {s['rmse'][1]:>7.3f} {s['rmse'][2]:>7.3f} "
+            f"{s['rmse_combined']:>7.3f} {s['min_polytope_margin']:>9.3g} {s['min_ball_margin']:>8.3g} "
+            f"{s['min_thrust']:>6.2f} {s['max_thrust']:>6.2f} {s['fallbacks']:>6d} {s['inaccurate']:>6d} "
+            f"{s['median_solve_ms']:>7.2f} {s['wall_s']:>6.2f}"
+        )
+    lines.append("rmse [m] over the samples; margins [m/s²] = min over t (inter-sample) of radius - gauge(a_d) "
+                 "(polytope) and rho(t) - ||a_d|| (ball); thrust [m/s²].")
+    return "\n".join(lines)
+
+
+def _cmd_simulate_cascade(args: argparse.Namespace, scenario: Scenario, names: list[str]) -> int:
+    raise _UsageError("--cascade is not available yet")
+
+
+def _terminal_progress(label: str, done: int, total: int) -> None:
+    """A one-line progress bar on standard error (only used when it is a terminal)."""
+    width = 30
+    filled = int(width * done / max(total, 1))
+    end = "\n" if done >= total else ""
+    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {label:<12}{end}")
+    sys.stderr.flush()
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .report import write_report
+
+    scenario = _scenario(args)
+    progress = _terminal_progress if sys.stderr.isatty() else None
+    try:
+        rep = write_report(scenario, args.out, cascade=args.cascade, audit=args.audit,
+                           audit_examples=args.examples, progress=progress)
+    except OSError as exc:
+        raise _UsageError(f"cannot write the report to {args.out!r}: {exc.strerror or exc}") from exc
+    print(f"wrote {rep.html} and {rep.markdown} with {len(rep.figures)} figures")
+    print("certificate and closed-loop checks: " + ("all hold" if rep.holds else "SOME FAIL (see the report)"))
+    return EXIT_OK if rep.holds else EXIT_CHECK_FAILED
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``mpccert`` (exposed for the documentation)."""
     parser = _Parser(prog="mpccert", description="Stability certificates for the cascade MPC of quadcopters.")
@@ -128,6 +229,23 @@ def build_parser() -> argparse.ArgumentParser:
         "--orient", action="store_true", help="rotate each polytope to maximise its inscribed axis-aligned cube"
     )
     p.set_defaults(func=_cmd_polytopes)
+    p = sub.add_parser("simulate", help="run the closed loop under C-MPC, D-MPC or Baseline and check its claims")
+    _add_scenario_args(p)
+    p.add_argument("--controller", choices=["c-mpc", "d-mpc", "baseline", "all"], default="all")
+    p.add_argument("--backend", choices=["fast", "cvxpy"], default="fast", help="MPC back end (default fast)")
+    p.add_argument("--initial-error", metavar="P,V[,A,ETA]",
+                   help="initial error in block order: 6 numbers (p~, v~) or 12; default: at rest at the origin")
+    p.add_argument("--cascade", action="store_true", help="simulate the full nonlinear cascade")
+    p.add_argument("--json", action="store_true", help="print a JSON list with one object per controller")
+    p.add_argument("--plot", metavar="DIR", help="write the paper-style figures into DIR")
+    p.set_defaults(func=_cmd_simulate)
+    p = sub.add_parser("report", help="write a self-contained Markdown + HTML certificate report with figures")
+    _add_scenario_args(p)
+    p.add_argument("--out", metavar="DIR", default="report", help="output directory (default ./report)")
+    p.add_argument("--cascade", action="store_true", help="include the nonlinear cascade simulation")
+    p.add_argument("--audit", action="store_true", help="include the property audit")
+    p.add_argument("--examples", type=int, default=100, help="examples per claim for --audit (default 100)")
+    p.set_defaults(func=_cmd_report)
     return parser
 
 
@@ -143,6 +261,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MpcCertError as exc:
         print(f"mpccert: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # e.g. `mpccert polytopes | head`
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":  # pragma: no cover

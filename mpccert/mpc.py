@@ -1,0 +1,506 @@
+r"""The outer-loop tracking MPC of Theorem 3, eq. (stable MPC problem 1_final).
+
+.. math::
+
+    \min_{U_k}\ V(x_{N|k}) + \sum_{i=0}^{N-1} x_{i|k}^\top Q x_{i|k} + u_{i|k}^\top R u_{i|k}
+    \quad\text{s.t.}\quad x_{0|k} = x_k,\ x_{i+1|k} = A_d x_{i|k} + B_d u_{i|k},\
+    u_{i|k} \in \mathscr U'_{i|k},
+
+with :math:`V(x) = \Theta[x^\top M_q x + \lambda(x^\top M_c x)^{3/2}]`.
+
+The set :math:`\mathscr U'_{i|k}` of eq. (input set irregular dodecahedron)
+is the intersection of :math:`|Fu| \le \rho_{i|k}` with the Lemma-2 and
+Lemma-3 bounds.  Those bounds are affine images of
+:math:`a_{d,i+1|k} \in \rho_{i+1|k}\mathcal P` and
+:math:`\eta_{i+1|k} \in \rho_{i+1|k}\mathcal P` through the filter rows of the
+dynamics (the map has the positive factors :math:`1-\alpha-\beta` and
+:math:`1-\alpha`), so both back ends impose them in that equivalent, sparser
+form on the predicted states; ``tests/test_mpc.py`` checks that a solution
+satisfies the bounds of :func:`~mpccert.constraints.input_set_bounds` at
+every prediction step.
+
+The terminal cost is a second-order cone and a power cone:
+:math:`\sigma \ge \|L x_N\|` (:math:`M_c = L^\top L`) and
+:math:`\tau \ge \sigma^3` (:math:`(\tau, 1, \sigma)` in the 3-D power cone
+with exponent 1/3), with cost :math:`\Theta\lambda\tau`.
+
+Two back ends, which agree to solver accuracy:
+
+* ``"cvxpy"`` -- a cvxpy problem with Parameters for :math:`x_k` and the
+  radii, compiled once (DPP) and solved by Clarabel;
+* ``"fast"`` -- the same conic problem assembled once as Clarabel data;
+  each step rewrites only the right-hand side :math:`b` (the initial state
+  and the radii) and re-solves.
+
+Solver outcomes are data: a step that does not end optimal falls back to
+the certified law :math:`\mathrm{sat}(Kx_k)` (Theorem 3; it lies in
+:math:`\mathscr U'' \subset \mathscr U'_{0|k}`), recorded in the
+:class:`MPCStep`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Literal, Mapping
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from ._validation import as_float_array, as_scalar
+from .certificate import Certificate
+from .errors import InvalidParameterError
+from .layout import ACCELERATION, FILTER, INPUT_DIM, STATE_DIM
+
+__all__ = ["MPCStep", "TrackingMPC", "CONTROLLERS", "RETRY_MAX_STEP_FRACTION", "controller_certificate", "Backend", "Controller"]
+
+FloatArray = npt.NDArray[np.float64]
+Backend = Literal["fast", "cvxpy"]
+Controller = Literal["c-mpc", "d-mpc", "baseline"]
+
+CONTROLLERS: dict[str, str] = {
+    "c-mpc": "coupled: dodecahedron, time-varying radius (the paper's C-MPC)",
+    "d-mpc": "decoupled: cube, time-varying radius (the paper's D-MPC)",
+    "baseline": "decoupled: cube, time-invariant radius min_t rho(t) (no auxiliary stabilising constraint)",
+}
+"""The three controllers of the case study."""
+
+_OPTIMAL = "optimal"
+
+RETRY_MAX_STEP_FRACTION = 0.9
+"""Step fraction of the fast path's retry solver (Clarabel's default is 0.99).
+
+States whose a_d and eta lie on the boundary of the polytope (the closed
+loop puts them there whenever a constraint is active) make the problem
+degenerate; keeping the iterates further from the boundary solves them.
+"""
+
+
+@dataclass(frozen=True, eq=False)
+class MPCStep:
+    """The outcome of one MPC step.
+
+    Attributes
+    ----------
+    u : (3,) ndarray
+        The input applied: the first optimal input, or the fallback.
+    status : str
+        ``"optimal"``, ``"inaccurate"``, ``"infeasible"``, ``"max_iterations"``
+        or ``"solver_error"`` (the solver's own word is in ``raw_status``).
+    raw_status : str
+        The back end's status string.
+    fallback : bool
+        Whether ``u`` is the fallback :math:`\\mathrm{sat}(Kx_k)`.
+    solve_s : float
+        Wall time of the solve [s] (building the right-hand side included).
+    iterations : int
+        Interior-point iterations (-1 if unknown).
+    x_pred : (N+1, 12) ndarray
+        Predicted states (NaN when the solve failed).
+    u_pred : (N, 3) ndarray
+        Predicted inputs (NaN when the solve failed).
+    cost : float
+        The optimal cost :math:`J(x_k, U_k^*)` recomputed from the
+        prediction (NaN when the solve failed).
+    """
+
+    u: FloatArray
+    status: str
+    raw_status: str
+    fallback: bool
+    solve_s: float
+    iterations: int
+    x_pred: FloatArray
+    u_pred: FloatArray
+    cost: float
+
+    @property
+    def optimal(self) -> bool:
+        """The solver returned an optimal solution."""
+        return self.status == _OPTIMAL
+
+
+def controller_certificate(scenario: Any, controller: str, **overrides: Any) -> Certificate:
+    """The certificate of one of the paper's three controllers for a scenario.
+
+    ``"c-mpc"`` uses the dodecahedron, ``"d-mpc"`` the cube, both with the
+    time-varying :math:`\\rho(k)`; ``"baseline"`` uses the cube with the
+    constant radius :math:`\\min_t\\rho(t)` (see
+    :meth:`~mpccert.margin.ThrustMargin.to_time_invariant`).  The paper's
+    Baseline (from its reference [Alexpaper]) also has an auxiliary
+    stabilising constraint that the paper does not give; ours is the
+    time-invariant decoupled variant without it.
+    """
+    from .certificate import certify
+    from .polytope import cube, dodecahedron
+
+    if controller not in CONTROLLERS:
+        raise InvalidParameterError(f"controller must be one of {sorted(CONTROLLERS)}; got {controller!r}.")
+    margin = scenario.margin()
+    if controller == "baseline":
+        margin = margin.to_time_invariant()
+    poly = dodecahedron() if controller == "c-mpc" else cube()
+    settings = {**scenario.values["certificate"], **overrides}
+    o = scenario.values["outer_loop"]
+    return certify(
+        scenario.model(), margin, poly, o["Q"], o["R"], o["horizon"], Q_layout=o["Q_layout"],
+        mc_method=settings["mc_method"], kappa_fraction=settings["kappa_fraction"],
+        lu_factor=settings["lu_factor"], theta_factor=settings["theta_factor"],
+    )
+
+
+def _cholesky_factor(M: FloatArray) -> FloatArray:
+    """L with M = L^T L (upper Cholesky factor)."""
+    return np.linalg.cholesky(0.5 * (M + M.T)).T
+
+
+class _FastProblem:
+    """The MPC as sparse Clarabel data ``min 1/2 z'Pz + q'z, Az + s = b, s in K``, assembled once.
+
+    Decision vector ``z = [u_0 .. u_{N-1}, x_1 .. x_N, sigma, tau]``.  Rows:
+    the dynamics (zero cone, 12N), the input, acceleration and filter
+    polytope rows (non-negative cone, 6pN), the SOC ``(sigma, L x_N)`` and
+    the power cone ``(tau, 1, sigma)``.  ``P``, ``q`` and ``A`` are fixed;
+    each step writes ``x_k`` and the radii into ``b`` and re-solves.  (A
+    condensed form, with the states eliminated, has a dense Hessian and
+    dense constraint rows and factorises about twice as slowly here.)
+    """
+
+    def __init__(self, cert: Certificate, settings: Mapping[str, Any] | None, *, retry: bool = True) -> None:
+        import clarabel
+
+        N, n, m = cert.horizon, STATE_DIM, INPUT_DIM
+        A, B = cert.A_d, cert.B_d
+        F = cert.polytope.rows
+        p = F.shape[0]
+        nu, nx = m * N, n * N
+        iu = lambda i: slice(m * i, m * (i + 1))  # noqa: E731
+        ix = lambda i: slice(nu + n * (i - 1), nu + n * i)  # noqa: E731  (x_i, i >= 1)
+        i_sig, i_tau = nu + nx, nu + nx + 1
+        nz = nu + nx + 2
+        self.N, self.nu, self.nx, self.nz = N, nu, nx, nz
+
+        P = sp.lil_matrix((nz, nz))
+        for i in range(N):
+            P[iu(i), iu(i)] = 2.0 * cert.R
+        for i in range(1, N):
+            P[ix(i), ix(i)] = 2.0 * cert.Q
+        P[ix(N), ix(N)] = 2.0 * cert.theta * cert.M_q
+        self.P = sp.triu(P.tocsc(), format="csc")
+        self.q = np.zeros(nz)
+        self.q[i_tau] = cert.theta * cert.lam
+
+        # dynamics: x_{i+1} - A x_i - B u_i = (A x_k if i == 0 else 0)
+        Aeq = sp.lil_matrix((nx, nz))
+        for i in range(N):
+            r = slice(n * i, n * (i + 1))
+            Aeq[r, ix(i + 1)] = np.eye(n)
+            Aeq[r, iu(i)] = -B
+            if i > 0:
+                Aeq[r, ix(i)] = -A
+        # polytope rows: +-F u_i <= rho_i, +-F a_d,i+1 <= rho_{i+1}, +-F eta_{i+1} <= rho_{i+1}
+        n_lin = 6 * p * N
+        Ain = sp.lil_matrix((n_lin, nz))
+        rho_index = np.empty(n_lin, dtype=np.intp)
+        r0 = 0
+        for i in range(N):
+            xs = ix(i + 1)
+            for cols, j in (
+                (iu(i), i),
+                (slice(xs.start + ACCELERATION.start, xs.start + ACCELERATION.stop), i + 1),
+                (slice(xs.start + FILTER.start, xs.start + FILTER.stop), i + 1),
+            ):
+                for sign in (1.0, -1.0):
+                    Ain[r0 : r0 + p, cols] = sign * F
+                    rho_index[r0 : r0 + p] = j
+                    r0 += p
+        # SOC (sigma, L x_N), M_c = L'L: s = b - A z = [sigma; L x_N]
+        L = _cholesky_factor(cert.M_c)
+        Asoc = sp.lil_matrix((1 + n, nz))
+        Asoc[0, i_sig] = -1.0
+        Asoc[1:, ix(N)] = -L
+        # power cone (tau, 1, sigma), exponent 1/3: tau^(1/3) 1^(2/3) >= |sigma|
+        Apow = sp.lil_matrix((3, nz))
+        Apow[0, i_tau] = -1.0
+        Apow[2, i_sig] = -1.0
+        self.A = sp.vstack([Aeq.tocsc(), Ain.tocsc(), Asoc.tocsc(), Apow.tocsc()], format="csc")
+        self.b = np.zeros(self.A.shape[0])
+        self.b[-2] = 1.0
+        self._lin = slice(nx, nx + n_lin)
+        self._rho_index = rho_index
+        self._A_d = A
+        self.cones = [
+            clarabel.ZeroConeT(nx),
+            clarabel.NonnegativeConeT(n_lin),
+            clarabel.SecondOrderConeT(1 + n),
+            clarabel.PowerConeT(1.0 / 3.0),
+        ]
+        st = clarabel.DefaultSettings()
+        st.verbose = False
+        st.presolve_enable = False
+        st.input_sparse_dropzeros = False
+        for key, value in dict(settings or {}).items():
+            if not hasattr(st, key):
+                raise InvalidParameterError(f"solver_settings: Clarabel has no setting {key!r}.")
+            setattr(st, key, value)
+        self.settings = st
+        self.solver = clarabel.DefaultSolver(self.P, self.q, self.A, self.b, self.cones, st)
+        self._clarabel = clarabel
+        self._retry_solver: Any = None
+        self.retry = retry
+
+    def _retry(self) -> Any:
+        """A second solver with shorter interior-point steps, built on first use."""
+        if self._retry_solver is None:
+            clarabel = self._clarabel
+            st = clarabel.DefaultSettings()
+            for key in dir(self.settings):
+                if not key.startswith("_") and not callable(getattr(self.settings, key)):
+                    try:
+                        setattr(st, key, getattr(self.settings, key))
+                    except (AttributeError, TypeError):  # pragma: no cover - read-only fields
+                        pass
+            st.max_step_fraction = min(self.settings.max_step_fraction, RETRY_MAX_STEP_FRACTION)
+            self._retry_solver = clarabel.DefaultSolver(self.P, self.q, self.A, self.b, self.cones, st)
+        return self._retry_solver
+
+    def solve(self, x0: FloatArray, rho: FloatArray, scale: float) -> tuple[str, int, tuple[FloatArray, FloatArray] | None]:
+        """Solve for ``z / scale`` (see :class:`TrackingMPC`, Notes) and return the unscaled prediction."""
+        b = self.b
+        b[:STATE_DIM] = self._A_d @ (x0 / scale)
+        b[self._lin] = rho[self._rho_index] / scale
+        # (tau', y, sigma') in the power cone with y = scale^(-1/2):
+        # tau' y^2 >= sigma'^3  <=>  scale^2 tau' >= (scale sigma')^3, so the
+        # unscaled tau = scale^2 tau' and the cost q stays fixed.
+        b[-2] = scale ** -0.5
+        self.solver.update(b=b)
+        sol = self.solver.solve()
+        raw = str(sol.status)
+        iterations = int(sol.iterations)
+        if raw != "Solved" and self.retry:
+            second = self._retry()
+            second.update(b=b)
+            sol2 = second.solve()
+            iterations += int(sol2.iterations)
+            if str(sol2.status) == "Solved":
+                sol, raw = sol2, f"Solved (retry; first attempt {raw})"
+        if not raw.startswith("Solved") and raw != "AlmostSolved":
+            return raw, iterations, None
+        z = scale * np.asarray(sol.x)
+        u = z[: self.nu].reshape(self.N, INPUT_DIM)
+        x = np.vstack([x0, z[self.nu : self.nu + self.nx].reshape(self.N, STATE_DIM)])
+        return raw, iterations, (x, u)
+
+
+class _CvxpyProblem:
+    """The MPC as a DPP cvxpy problem with Parameters ``x0`` and ``rho``."""
+
+    def __init__(self, cert: Certificate, settings: Mapping[str, Any] | None) -> None:
+        import cvxpy as cp
+
+        self._cp = cp
+        N, n, m = cert.horizon, STATE_DIM, INPUT_DIM
+        F = cert.polytope.rows
+        p = F.shape[0]
+        self.x0 = cp.Parameter(n, name="x0_scaled")
+        self.rho = cp.Parameter(N + 1, nonneg=True, name="rho_scaled")
+        self.y = cp.Parameter(nonneg=True, name="power_cone_y")
+        x = cp.Variable((n, N + 1), name="x")
+        u = cp.Variable((m, N), name="u")
+        ones = np.ones((p, 1))
+        rho_now = ones @ cp.reshape(self.rho[:N], (1, N), order="C")
+        rho_next = ones @ cp.reshape(self.rho[1:], (1, N), order="C")
+        cons = [
+            x[:, 0] == self.x0,
+            x[:, 1:] == cert.A_d @ x[:, :N] + cert.B_d @ u,
+            cp.abs(F @ u) <= rho_now,
+            cp.abs(F @ x[ACCELERATION, 1:]) <= rho_next,
+            cp.abs(F @ x[FILTER, 1:]) <= rho_next,
+        ]
+        # the same cones as the fast path: sigma >= ||L x_N||, (tau, y, sigma) in the 1/3 power cone
+        L = _cholesky_factor(cert.M_c)
+        sigma, tau = cp.Variable(name="sigma"), cp.Variable(name="tau")
+        cons += [cp.SOC(sigma, L @ x[:, N]), cp.PowCone3D(tau, self.y, sigma, 1.0 / 3.0)]
+        stage = sum(cp.quad_form(x[:, i], cert.Q) + cp.quad_form(u[:, i], cert.R) for i in range(N))
+        terminal = cert.theta * cp.quad_form(x[:, N], cert.M_q) + cert.theta * cert.lam * tau
+        self.problem = cp.Problem(cp.Minimize(stage + terminal), cons)
+        self.x, self.u = x, u
+        self.settings = dict(settings or {})
+        if not self.problem.is_dpp():  # pragma: no cover - a construction error, not user input
+            raise AssertionError("the MPC problem must be DPP")
+
+    def solve(self, x0: FloatArray, rho: FloatArray, scale: float) -> tuple[str, int, tuple[FloatArray, FloatArray] | None]:
+        cp = self._cp
+        self.x0.value = x0 / scale
+        self.rho.value = rho / scale
+        self.y.value = scale ** -0.5
+        try:
+            self.problem.solve(solver=cp.CLARABEL, **self.settings)
+        except cp.error.SolverError as exc:
+            return f"solver_error: {exc}", -1, None
+        raw = str(self.problem.status)
+        iters = self.problem.solver_stats.num_iters if self.problem.solver_stats else -1
+        n_it = int(iters) if iters is not None else -1
+        if raw in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.u.value is not None:
+            x = scale * np.asarray(self.x.value).T
+            x[0] = x0
+            return raw, n_it, (x, scale * np.asarray(self.u.value).T)
+        return raw, n_it, None
+
+
+def _normalise_status(raw: str) -> str:
+    key = raw.lower()
+    if key in ("solved", "optimal") or key.startswith("solved (retry"):
+        return _OPTIMAL
+    if key in ("almostsolved", "optimal_inaccurate"):
+        return "inaccurate"
+    if "infeasible" in key:
+        return "infeasible"
+    if "maxiter" in key or "max_iter" in key or "maxtime" in key or "user_limit" in key:
+        return "max_iterations"
+    return "solver_error"
+
+
+class TrackingMPC:
+    r"""The MPC of Theorem 3 for a certified design, compiled once.
+
+    Parameters
+    ----------
+    certificate : Certificate
+        Supplies :math:`A_d, B_d, Q, R, N`, the polytope, :math:`\rho(j)`,
+        :math:`M_c, M_q, \lambda, \Theta` and the fallback
+        :math:`\mathrm{sat}(Kx)`.  The MPC is built even when a check
+        fails, so that an uncertified design can be simulated; see
+        ``certificate.holds``.
+    backend : {"fast", "cvxpy"}, optional
+        Default ``"fast"``.
+    solver_settings : mapping, optional
+        Clarabel settings (fast path: attribute names of
+        ``clarabel.DefaultSettings``; cvxpy: keyword arguments of
+        ``Problem.solve``).  Defaults are Clarabel's own tolerances.
+
+    scale_floor : float, optional
+        Lower limit of the problem scale :math:`s` (see Notes); default 1.
+    retry : bool, optional
+        Fast path only: when Clarabel does not end ``Solved``, solve the
+        same data once more with shorter interior-point steps
+        (:data:`RETRY_MAX_STEP_FRACTION`) before falling back (default
+        True).  ``MPCStep.raw_status`` then reads
+        ``"Solved (retry; first attempt ...)"``.  On the paper scenario from
+        rest this turns the one ``AlmostSolved`` step of the Baseline (k = 42,
+        a_d and eta on the boundary of the cube) into an optimal one.
+
+    Notes
+    -----
+    **Scaling.**  Each step solves for :math:`z/s`, with
+    :math:`s = \max(\|x_k\|_2, \text{scale\_floor})`: the dynamics are
+    homogeneous, the radii enter as :math:`\rho/s`, the quadratic cost
+    scales by :math:`s^2` and the cubic one by :math:`s^3`.  The fast path
+    keeps the objective fixed and moves the extra factor into the power cone,
+    :math:`(\tau', s^{-1/2}, \sigma')`, so only the right-hand side changes
+    between steps and Clarabel's equilibration stays valid; the cvxpy path
+    passes the cubic weight :math:`s\Theta\lambda` as a Parameter.  On the
+    paper scenario (C-MPC, from rest at the origin) the unscaled problem has
+    1 failed solve in 500 (InsufficientProgress at an error of about 15),
+    the scaled one none.  The floor matters: scaling *small* states up
+    inflates :math:`\rho/s` without bound and makes the interior-point
+    iterates ill-conditioned (196 failures in 500 without a floor).
+
+    Examples
+    --------
+    >>> import numpy as np, mpccert
+    >>> from mpccert.mpc import TrackingMPC
+    >>> mpc = TrackingMPC(mpccert.paper_scenario().certify())
+    >>> step = mpc.step(np.zeros(12), 0)
+    >>> step.status, bool(np.allclose(step.u, 0, atol=1e-6))
+    ('optimal', True)
+    """
+
+    def __init__(
+        self,
+        certificate: Certificate,
+        *,
+        backend: Backend = "fast",
+        solver_settings: Mapping[str, Any] | None = None,
+        scale_floor: float = 1.0,
+        retry: bool = True,
+    ) -> None:
+        if not isinstance(certificate, Certificate):
+            raise InvalidParameterError(
+                f"certificate must be a Certificate (from mpccert.certify); got {type(certificate).__name__}."
+            )
+        if backend not in ("fast", "cvxpy"):
+            raise InvalidParameterError(f"backend must be 'fast' or 'cvxpy'; got {backend!r}.")
+        if not (np.all(np.isfinite([certificate.lam, certificate.theta])) and certificate.rho_star > 0):
+            raise InvalidParameterError(
+                "the certificate has no terminal cost (rho* <= 0, so lambda is undefined): "
+                "repair the h/gamma condition before building the MPC."
+            )
+        self._cert = certificate
+        self._backend = backend
+        self._scale_floor = as_scalar("scale_floor", scale_floor, positive=True)
+        self._problem: _FastProblem | _CvxpyProblem = (
+            _FastProblem(certificate, solver_settings, retry=retry) if backend == "fast"
+            else _CvxpyProblem(certificate, solver_settings)
+        )
+        self._last_k_max = certificate.rho_k.size - certificate.horizon - 1
+
+    @property
+    def certificate(self) -> Certificate:
+        """The certificate the MPC was built from."""
+        return self._cert
+
+    @property
+    def backend(self) -> str:
+        """``"fast"`` or ``"cvxpy"``."""
+        return self._backend
+
+    @property
+    def horizon(self) -> int:
+        """Prediction horizon ``N``."""
+        return self._cert.horizon
+
+    @property
+    def steps(self) -> int:
+        """Number of steps ``k = 0 .. steps-1`` the radii cover."""
+        return self._last_k_max + 1
+
+    def radii(self, k: int) -> FloatArray:
+        r""":math:`(\rho_{0|k}, \dots, \rho_{N|k}) = (\rho(k), \dots, \rho(k+N))`."""
+        if not 0 <= k <= self._last_k_max:
+            raise InvalidParameterError(
+                f"k must lie in [0, {self._last_k_max}] (the radii cover the run plus the horizon); got {k}."
+            )
+        return np.asarray(self._cert.rho_k[k : k + self.horizon + 1])
+
+    def cost(self, x_pred: FloatArray, u_pred: FloatArray) -> float:
+        """:math:`J` of eq. (stable MPC problem 1_final) for a prediction."""
+        c = self._cert
+        stage = np.einsum("ij,jk,ik->", x_pred[:-1], c.Q, x_pred[:-1]) + np.einsum("ij,jk,ik->", u_pred, c.R, u_pred)
+        return float(stage + c.terminal_cost(x_pred[-1]))
+
+    def step(self, x: Any, k: int) -> MPCStep:
+        """Solve the MPC at sample ``k`` from state ``x`` (block order).
+
+        Returns
+        -------
+        MPCStep
+            Never raises for a solver failure: the status says what happened
+            and ``u`` is the fallback.
+        """
+        x = as_float_array("x", x, (STATE_DIM,))
+        rho = self.radii(int(k))
+        N = self.horizon
+        t0 = time.perf_counter()
+        scale = max(float(np.linalg.norm(x)), self._scale_floor)
+        raw, iters, sol = self._problem.solve(x, rho, scale)
+        solve_s = time.perf_counter() - t0
+        status = _normalise_status(raw)
+        if status == _OPTIMAL and sol is not None:
+            x_pred, u_pred = sol
+            return MPCStep(u_pred[0].copy(), status, raw, False, solve_s, iters, x_pred, u_pred, self.cost(x_pred, u_pred))
+        nan_x = np.full((N + 1, STATE_DIM), np.nan)
+        nan_u = np.full((N, INPUT_DIM), np.nan)
+        u = self._cert.saturated_gain(x)
+        return MPCStep(u, status, raw, True, solve_s, iters, nan_x, nan_u, float("nan"))

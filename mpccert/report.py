@@ -1,0 +1,387 @@
+"""Self-contained certificate reports (Markdown and HTML, figures as PNG beside them).
+
+:func:`write_report` assembles, for a scenario: the scenario itself, every
+certificate quantity with the paper equation it comes from, the check table
+with margins, the h/γ condition over the run, ρ(t) with its interval minima,
+the polytope with its inscribed cube, and the closed-loop figures of the
+three controllers; optionally the cascade and the property audit.
+
+The report is built as a list of blocks (heading, paragraph, table, figure)
+rendered twice, to Markdown and to HTML, so the two always say the same
+thing.  The HTML has its style inline and refers only to the PNG files next
+to it: it opens from disk in a browser with no server and no network.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import html
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from .plots import figure
+
+__all__ = ["Report", "write_report", "build_blocks"]
+
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass(frozen=True)
+class _Heading:
+    text: str
+    level: int = 2
+
+
+@dataclass(frozen=True)
+class _Para:
+    text: str
+    css: str = ""
+
+
+@dataclass(frozen=True)
+class _Table:
+    header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    failing: tuple[bool, ...] = ()
+
+
+@dataclass(frozen=True)
+class _Figure:
+    file: str
+    caption: str
+
+
+Block = _Heading | _Para | _Table | _Figure
+
+
+@dataclass(frozen=True)
+class Report:
+    """What :func:`write_report` wrote.
+
+    Attributes
+    ----------
+    markdown, html : Path
+        The two renderings.
+    figures : tuple of Path
+        The PNG files they refer to.
+    holds : bool
+        Whether the certificate (and every closed-loop check run) holds.
+    """
+
+    markdown: Path
+    html: Path
+    figures: tuple[Path, ...]
+    holds: bool
+
+
+def _fmt(x: float) -> str:
+    return "undefined" if not math.isfinite(x) else f"{x:.6g}"
+
+
+def _plot_hgamma(cert: Any, path: Path) -> None:
+    hg = cert.hgamma
+    h = cert.model.h
+    fig = figure((7.5, 3.2))
+    ax = fig.subplots()
+    t = h * np.arange(hg.ratios.size)
+    ax.plot(t, hg.ratios, lw=1.0, label="rho(k+1)/rho(k)")
+    ax.axhline(hg.bound, color="k", ls="--", lw=1.0, label=f"bound e^(-h/γ)(1+h/γ) = {hg.bound:.4f}")
+    ax.plot([hg.worst_k * h], [hg.min_ratio], "o", color="tab:red", label=f"worst k = {hg.worst_k} (t = {hg.worst_k * h:g} s)")
+    ax.set_xlabel("t_k [s]")
+    ax.set_ylabel("ratio")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.suptitle("h/γ condition of Theorem 2, eq. (h/gam cons)")
+    fig.savefig(path, dpi=120)
+
+
+def _plot_rho(margin: Any, cert: Any, path: Path) -> None:
+    h = cert.model.h
+    n = cert.rho_k.size
+    t = np.linspace(0.0, n * h, 20 * n + 1)
+    fig = figure((7.5, 3.2))
+    ax = fig.subplots()
+    ax.plot(t, margin.rho(t), "k-", lw=1.0, label="rho(t), eq. (R(t))")
+    ax.step(h * np.arange(n + 1), np.r_[cert.rho_k, cert.rho_k[-1]], where="post", color="tab:blue", lw=1.0,
+            label="rho(k) = min over [t_k, t_k+1], eq. (R(k))")
+    ax.axhline(cert.rho_star, color="tab:red", ls="--", lw=1.0, label=f"rho* = {cert.rho_star:.4g} (Lemma 4)")
+    ax.axvline(margin.steps * h, color="0.5", ls=":", lw=1.0, label="end of run (horizon beyond)")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("[m/s²]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.suptitle("Thrust margin and its interval minima")
+    fig.savefig(path, dpi=120)
+
+
+def build_blocks(
+    scenario: Any,
+    out_dir: Path,
+    *,
+    simulate: bool = True,
+    cascade: bool = False,
+    audit: bool = False,
+    audit_examples: int = 100,
+    progress: Progress | None = None,
+) -> tuple[list[Block], list[Path], bool]:
+    """Compute everything the report shows, write its figures, and return its blocks."""
+    from . import __version__
+    from .study import plot_polytope
+
+    steps = ["certificate", "figures"] + (["simulation"] if simulate else []) + (["cascade"] if cascade else []) + (["audit"] if audit else [])
+    done = 0
+
+    def tick(label: str) -> None:
+        nonlocal done
+        if progress is not None:
+            progress(label, done, len(steps))
+        done += 1
+
+    figures: list[Path] = []
+    blocks: list[Block] = []
+    tick("certificate")
+    cert = scenario.certify()
+    holds = cert.holds
+    blocks += [
+        _Heading(f"mpccert certificate report: {scenario.name}", 1),
+        _Para(
+            f"Generated {_dt.datetime.now().strftime('%Y-%m-%d %H:%M')} by mpccert {__version__} from {scenario.source}. "
+            "Equation labels refer to Izadi et al., *High-Performance Trajectory Tracking MPC for Quadcopters with "
+            "Coupled Time-Varying Constraints and Stability Proofs*."
+        ),
+        _Para(
+            ("**Verdict: every hypothesis and inequality of Theorems 1–3 and Lemma 4 holds for this design**"
+             if cert.holds else f"**Verdict: {len(cert.failed)} check(s) FAIL — the guarantees of Theorem 3 do not apply**"),
+            "ok" if cert.holds else "fail",
+        ),
+        _Heading("Scenario"),
+        _Table(
+            ("key", "value"),
+            tuple(
+                (f"{sec + '.' if sec else ''}{k}", str(v))
+                for sec, table in scenario.values.items() for k, v in table.items()
+            ),
+        ),
+        _Heading("Certificate quantities"),
+        _Para(f"Polytope {cert.polytope.name}; M_c by the {cert.mc.method} method; h = {cert.model.h:g} s, "
+              f"γ = {cert.model.gamma:g} s, N = {cert.horizon}."),
+        _Table(("quantity", "value", "paper"), tuple((s, _fmt(v), e) for s, e, v in cert.quantities())),
+        _Heading("Checks"),
+        _Para("Each row is one hypothesis or inequality; margin > 0 means it holds with that much room."),
+        _Table(
+            ("check", "value", "relation", "bound", "margin", "holds", "paper"),
+            tuple((c.name, _fmt(c.value), c.relation, _fmt(c.bound), _fmt(c.margin), "yes" if c.holds else "NO", c.equation)
+                  for c in cert.checks),
+            tuple(not c.holds for c in cert.checks),
+        ),
+    ]
+    tick("figures")
+    margin = scenario.margin()
+    for name, draw in (
+        ("hgamma.png", lambda p: _plot_hgamma(cert, p)),
+        ("rho.png", lambda p: _plot_rho(margin, cert, p)),
+        ("polytope.png", lambda p: plot_polytope(cert.polytope, p)),
+    ):
+        draw(out_dir / name)
+        figures.append(out_dir / name)
+    hg = cert.hgamma
+    blocks += [
+        _Heading("The h/γ condition (Theorem 2)"),
+        _Para(f"min_k ρ(k+1)/ρ(k) = {hg.min_ratio:.6g} at k = {hg.worst_k} (t = {hg.worst_k * cert.model.h:g} s) "
+              f"against the bound e^(-h/γ)(1+h/γ) = {hg.bound:.6g}: margin {hg.margin:.4g}, "
+              f"{len(hg.violations)} violation(s)."),
+        _Figure("hgamma.png", "ρ(k+1)/ρ(k) over the run and the horizon, against the bound; the worst k is marked."),
+        _Figure("rho.png", "ρ(t), its minima ρ(k) over each closed sampling interval, and ρ* of Lemma 4."),
+        _Heading("The constraint polytope"),
+        _Para(f"{cert.polytope.name}: {cert.polytope.facets} facets, {cert.polytope.rows_per_set} two-sided rows per set; "
+              f"largest inscribed axis-aligned cube of half-width {cert.cube_halfwidth:.4f} at unit circumradius, "
+              f"so u_max = ρ* × {cert.cube_halfwidth:.4f} = {cert.u_max:.4g} m/s²."),
+        _Figure("polytope.png", "The polytope in its circumscribed sphere with the saturation cube of Theorem 3."),
+    ]
+    if simulate and cert.rho_star > 0:
+        tick("simulation")
+        from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
+        from .plots import plot_outer_loop
+        from .simulate import initial_error_at_rest, simulate_outer_loop
+
+        x0 = initial_error_at_rest(scenario.reference())
+        results = []
+        for name in CONTROLLERS:
+            mpc = TrackingMPC(controller_certificate(scenario, name))
+            results.append(simulate_outer_loop(mpc, scenario.reference(), margin, x0, controller=name))
+        figures += plot_outer_loop(results, out_dir)
+        rows = []
+        fails = []
+        for r in results:
+            s = r.summary()
+            ok = all(c.holds for c in r.checks())
+            holds = holds and ok
+            fails.append(not ok)
+            rows.append((r.controller, ", ".join(f"{v:.3f}" for v in s["rmse"]), f"{s['rmse_combined']:.3f}",
+                         f"{s['min_polytope_margin']:.3g}", f"{s['min_ball_margin']:.3g}",
+                         f"[{s['min_thrust']:.2f}, {s['max_thrust']:.2f}]", str(s["fallbacks"]),
+                         f"{s['median_solve_ms']:.2f}", "yes" if ok else "NO"))
+        blocks += [
+            _Heading("Closed loop (outer loop)"),
+            _Para(f"From rest at the world origin (x0 = {np.array2string(x0, precision=3, separator=', ')}), "
+                  "25 s, exact inter-sample a_d(t) (Appendix A). Checks along each run: the optimal cost decreases by at "
+                  "least the stage cost (Theorem 3), a_d(t) stays in the polytope and the ball between samples "
+                  "(Lemma 1), the thrust stays in [δ, T_max], the error converges, every solve is optimal."),
+            _Table(("controller", "RMSE x, y, z [m]", "comb.", "polytope margin", "ball margin", "thrust [m/s²]",
+                    "fallbacks", "median ms", "checks hold"), tuple(rows), tuple(fails)),
+            _Figure("position_errors.png", "Position errors p̃ per axis."),
+            _Figure("acceleration.png", "a_d per axis against ±ρ(t) and ±ρ(t)/√3."),
+            _Figure("rho_imposed.png", "ρ(t) and the radius each controller imposes."),
+        ]
+    if cascade:
+        tick("cascade")
+        blocks += _cascade_blocks(scenario, out_dir, figures)
+    if audit:
+        tick("audit")
+        blocks += _audit_blocks(scenario, audit_examples)
+    if progress is not None:
+        progress("done", len(steps), len(steps))
+    return blocks, figures, holds
+
+
+def _cascade_blocks(scenario: Any, out_dir: Path, figures: list[Path]) -> list[Block]:
+    try:
+        from . import cascade as _cascade
+    except ImportError:  # pragma: no cover - the module ships with mpccert
+        return [_Heading("Cascade"), _Para("The cascade simulation is not available in this installation.")]
+    results = [_cascade.simulate_cascade(scenario, controller=name) for name in ("c-mpc", "d-mpc", "baseline")]
+    figures += list(_cascade.plot_cascade(results, out_dir))
+    paper = _cascade.paper_table()
+    rows = []
+    for r in results:
+        s = _cascade.cascade_summary(r)
+        ref = paper.get(s["controller"], {})
+        rows.append((s["controller"], ", ".join(f"{v:.2f}" for v in s["rmse"]), f"{s['rmse_combined']:.2f}",
+                     ", ".join(f"{v:.2f}" for v in ref.get("rmse", [])), str(ref.get("rmse_combined", "")),
+                     f"[{s['min_thrust']:.2f}, {s['max_thrust']:.2f}]"))
+    return [
+        _Heading("Cascade (nonlinear quadcopter, inner attitude loop)"),
+        _Table(("controller", "RMSE x, y, z [m]", "comb.", "paper RMSE", "paper comb.", "thrust [m/s²]"), tuple(rows)),
+    ] + [_Figure(p.name, p.stem.replace("_", " ")) for p in figures if p.parent == out_dir and p.name.startswith("cascade")]
+
+
+def _audit_blocks(scenario: Any, examples: int) -> list[Block]:
+    from . import audit as _audit
+
+    results = _audit.audit(scenario, examples=examples)
+    rows = tuple((r.claim, str(r.examples), str(r.counterexamples), _fmt(r.worst_margin)) for r in results)
+    return [
+        _Heading("Property audit"),
+        _Para(f"Each claim of the paper tested on this design with hypothesis ({examples} examples per claim)."),
+        _Table(("claim", "examples", "counterexamples", "worst margin"), rows, tuple(r.counterexamples > 0 for r in results)),
+    ]
+
+
+# ------------------------------------------------------------------ render
+def _md(blocks: Sequence[Block]) -> str:
+    out: list[str] = []
+    for b in blocks:
+        if isinstance(b, _Heading):
+            out += ["#" * b.level + " " + b.text, ""]
+        elif isinstance(b, _Para):
+            out += [b.text, ""]
+        elif isinstance(b, _Table):
+            out.append("| " + " | ".join(b.header) + " |")
+            out.append("|" + "---|" * len(b.header))
+            for row in b.rows:
+                out.append("| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |")
+            out.append("")
+        elif isinstance(b, _Figure):
+            out += [f"![{b.caption}]({b.file})", "", f"*{b.caption}*", ""]
+    return "\n".join(out)
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:1em 0;font-size:0.9em}th,td{border:1px solid #ccc;padding:3px 8px;text-align:left}
+th{background:#f2f2f2}tr.fail td{background:#fde2e2}p.ok{background:#e3f6e3;padding:0.6em;border-left:4px solid #2a2}
+p.fail{background:#fde2e2;padding:0.6em;border-left:4px solid #c22}figure{margin:1.5em 0}img{max-width:100%}
+figcaption{font-size:0.9em;color:#555}
+"""
+
+
+def _inline(text: str) -> str:
+    escaped = html.escape(text)
+    parts = escaped.split("**")
+    for i in range(1, len(parts), 2):
+        parts[i] = f"<strong>{parts[i]}</strong>"
+    escaped = "".join(parts)
+    parts = escaped.split("*")
+    for i in range(1, len(parts), 2):
+        parts[i] = f"<em>{parts[i]}</em>"
+    return "".join(parts)
+
+
+def _html(blocks: Sequence[Block], title: str) -> str:
+    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+           f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"]
+    for b in blocks:
+        if isinstance(b, _Heading):
+            out.append(f"<h{b.level}>{html.escape(b.text)}</h{b.level}>")
+        elif isinstance(b, _Para):
+            cls = f' class="{b.css}"' if b.css else ""
+            out.append(f"<p{cls}>{_inline(b.text)}</p>")
+        elif isinstance(b, _Table):
+            out.append("<table><thead><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in b.header) + "</tr></thead><tbody>")
+            for i, row in enumerate(b.rows):
+                cls = ' class="fail"' if b.failing and b.failing[i] else ""
+                out.append(f"<tr{cls}>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>")
+            out.append("</tbody></table>")
+        elif isinstance(b, _Figure):
+            out.append(f'<figure><img src="{html.escape(b.file)}" alt="{html.escape(b.caption)}">'
+                       f"<figcaption>{html.escape(b.caption)}</figcaption></figure>")
+    out.append("</body></html>")
+    return "\n".join(out)
+
+
+def write_report(
+    scenario: Any,
+    out_dir: str | Path,
+    *,
+    simulate: bool = True,
+    cascade: bool = False,
+    audit: bool = False,
+    audit_examples: int = 100,
+    progress: Progress | None = None,
+) -> Report:
+    """Write ``report.md``, ``report.html`` and their PNG figures into ``out_dir``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    out_dir : path
+        Created if missing; existing report files are overwritten.
+    simulate : bool, optional
+        Include the outer-loop closed loops of C-MPC, D-MPC and Baseline
+        (default True).
+    cascade : bool, optional
+        Include the nonlinear cascade (slower).
+    audit : bool, optional
+        Include the property audit of :mod:`mpccert.audit`.
+    audit_examples : int, optional
+    progress : callable, optional
+        Called as ``progress(label, done, total)`` before each long step.
+
+    Returns
+    -------
+    Report
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    blocks, figures, holds = build_blocks(
+        scenario, out, simulate=simulate, cascade=cascade, audit=audit,
+        audit_examples=audit_examples, progress=progress,
+    )
+    md_path, html_path = out / "report.md", out / "report.html"
+    md_path.write_text(_md(blocks), encoding="utf-8")
+    html_path.write_text(_html(blocks, f"mpccert report: {scenario.name}"), encoding="utf-8")
+    return Report(md_path, html_path, tuple(figures), holds)

@@ -1,0 +1,338 @@
+r"""Closed-loop simulation of the outer loop under the MPC, with the certificate's claims checked.
+
+The 12-state loop :math:`x_{k+1} = A_d x_k + B_d u_k` is exact (the model is
+linear and the input is held), so no integrator is involved; between samples
+:math:`a_d(t)` is evaluated with the exact formula of Appendix A,
+eq. (a(t) coupled), on a fine grid, and compared with the polytope (Lemma 1),
+with the ball :math:`\|a_d\| \le \rho(t)` and with the thrust limits through
+:math:`T(t) = \|a_d(t) + \bar T(t)\bar z_B(t)\|` (eq. thrust).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ._validation import as_float_array, as_positive_int, as_scalar
+from .certificate import Check
+from .errors import InvalidParameterError
+from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
+from .model import filter_coefficients
+from .mpc import TrackingMPC
+
+__all__ = ["SimulationResult", "simulate_outer_loop", "initial_error_at_rest"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def initial_error_at_rest(reference: Any, position: Any = (0.0, 0.0, 0.0)) -> FloatArray:
+    r"""The initial error of a vehicle at rest at ``position`` (default: the world origin).
+
+    :math:`\tilde p(0) = \bar p(0) - p(0)`, :math:`\tilde v(0) = \bar v(0)`,
+    :math:`a_d(0) = \eta(0) = 0` (the origin lies in every
+    :math:`\mathscr U_{0|0}`, so the filter start is admissible as Theorem 2
+    requires).
+    """
+    p0 = as_float_array("position", position, (3,))
+    x = np.zeros(STATE_DIM)
+    x[POSITION] = reference.position(0.0)[0] - p0
+    x[VELOCITY] = reference.velocity(0.0)[0]
+    return x
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """A closed-loop run of the outer loop.
+
+    Attributes
+    ----------
+    controller : str
+        Label (e.g. ``"c-mpc"``).
+    backend : str
+    t : (K+1,) ndarray
+        Sample times.
+    x : (K+1, 12) ndarray
+        States (block order).
+    u : (K, 3) ndarray
+        Applied inputs.
+    status : tuple of str
+        Solver status per step (see :class:`~mpccert.mpc.MPCStep`).
+    raw_status : tuple of str
+        The back end's own status per step.
+    fallback : (K,) bool ndarray
+        Steps that used :math:`\\mathrm{sat}(Kx_k)`.
+    solve_s : (K,) ndarray
+        Solve time per step [s].
+    cost : (K,) ndarray
+        Optimal MPC cost :math:`J^*(x_k)` (NaN where the solve failed).
+    stage : (K,) ndarray
+        Stage cost :math:`x_k^\\top Q x_k + u_k^\\top R u_k`.
+    V : (K+1,) ndarray
+        Terminal cost :math:`V(x_k)`.
+    t_fine : (M,) ndarray
+        Fine time grid (samples and inter-sample points).
+    a_d_fine : (M, 3) ndarray
+        Exact :math:`a_d(t)` on the fine grid.
+    rho_fine : (M,) ndarray
+        :math:`\\rho(t)` on the fine grid.
+    constraint_radius_fine : (M,) ndarray
+        The radius the controller imposes over each interval, :math:`\\rho_{0|k}`.
+    polytope_gauge_fine : (M,) ndarray
+        :math:`\\max_j |f_j^\\top a_d(t)|`.
+    thrust_fine : (M,) ndarray
+        :math:`T(t)`.
+    T_max, delta : float
+    wall_s : float
+        Wall time of the whole run [s].
+    """
+
+    controller: str
+    backend: str
+    t: FloatArray
+    x: FloatArray
+    u: FloatArray
+    status: tuple[str, ...]
+    raw_status: tuple[str, ...]
+    fallback: npt.NDArray[np.bool_]
+    solve_s: FloatArray
+    iterations: npt.NDArray[np.int64]
+    cost: FloatArray
+    stage: FloatArray
+    V: FloatArray
+    t_fine: FloatArray
+    a_d_fine: FloatArray
+    rho_fine: FloatArray
+    constraint_radius_fine: FloatArray
+    polytope_gauge_fine: FloatArray
+    thrust_fine: FloatArray
+    T_max: float
+    delta: float
+    wall_s: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    # ------------------------------------------------------------ figures
+    @property
+    def rmse(self) -> FloatArray:
+        """Root-mean-square position error per axis [m] over the samples."""
+        return np.sqrt(np.mean(self.x[:, POSITION] ** 2, axis=0))
+
+    @property
+    def rmse_combined(self) -> float:
+        """:math:`\\|\\text{rmse}\\|_2`, the paper's combined RMSE."""
+        return float(np.linalg.norm(self.rmse))
+
+    @property
+    def min_polytope_margin(self) -> float:
+        """:math:`\\min_t [\\rho_{0|k} - \\max_j|f_j^\\top a_d(t)|]` (Lemma 1), inter-sample included."""
+        return float(np.min(self.constraint_radius_fine - self.polytope_gauge_fine))
+
+    @property
+    def min_ball_margin(self) -> float:
+        """:math:`\\min_t [\\rho(t) - \\|a_d(t)\\|]`, inter-sample included."""
+        return float(np.min(self.rho_fine - np.linalg.norm(self.a_d_fine, axis=1)))
+
+    @property
+    def min_thrust(self) -> float:
+        """:math:`\\min_t T(t)` [m/s²]."""
+        return float(np.min(self.thrust_fine))
+
+    @property
+    def max_thrust(self) -> float:
+        """:math:`\\max_t T(t)` [m/s²]."""
+        return float(np.max(self.thrust_fine))
+
+    @property
+    def cost_increase(self) -> FloatArray:
+        """:math:`J^*(x_{k+1}) - J^*(x_k)`, ``(K-1,)``; Theorem 3's argument makes it :math:`\\le -\\ell(x_k, u_k)`."""
+        return np.diff(self.cost)
+
+    @property
+    def max_cost_increase(self) -> float:
+        """The largest :math:`J^*(x_{k+1}) - J^*(x_k)` (negative when the cost always decreases)."""
+        inc = self.cost_increase
+        inc = inc[np.isfinite(inc)]
+        return float(np.max(inc)) if inc.size else math.nan
+
+    @property
+    def fallbacks(self) -> int:
+        """Number of steps that used the fallback law."""
+        return int(np.sum(self.fallback))
+
+    @property
+    def retries(self) -> int:
+        """Number of steps the fast path solved only on its retry (see ``TrackingMPC(retry=...)``)."""
+        return int(sum("retry" in s for s in self.raw_status))
+
+    @property
+    def inaccurate(self) -> int:
+        """Number of steps whose solver status was not optimal."""
+        return int(sum(s != "optimal" for s in self.status))
+
+    def checks(
+        self,
+        *,
+        cost_rtol: float = 1e-6,
+        cost_atol: float = 1e-8,
+        constraint_tol: float = 1e-6,
+        converge_ratio: float = 1e-2,
+    ) -> tuple[Check, ...]:
+        r"""The certificate's claims along this run.
+
+        Parameters
+        ----------
+        cost_rtol, cost_atol : float, optional
+            Solver tolerance for the decrease of Theorem 3's proof,
+            :math:`J^*(x_{k+1}) - J^*(x_k) + \ell(x_k, u_k) \le
+            \text{cost\_rtol}\,J^*(x_k) + \text{cost\_atol}`.  Defaults 1e-6
+            and 1e-8 (Clarabel's gap tolerances are 1e-8 relative and
+            absolute; once the error has converged to round-off the costs
+            are far below the absolute one).
+        constraint_tol : float, optional
+            Slack allowed on the inter-sample constraints [m/s²]; default
+            1e-6.  Clarabel's feasibility tolerance (1e-8 relative to the
+            problem data) lets an active constraint be exceeded by about
+            1e-8 m/s²; a thousandth of a micro-g is not a physical violation.
+        converge_ratio : float, optional
+            The error "converges" when :math:`\|x_K\| \le` this times
+            :math:`\|x_0\|`.
+        """
+        ok = np.isfinite(self.cost)
+        both = ok[:-1] & ok[1:]
+        # decrease residual, in units of its tolerance (<= 1 holds)
+        excess = (self.cost[1:] - self.cost[:-1] + self.stage[:-1])[both]
+        allowed = cost_rtol * np.abs(self.cost[:-1][both]) + cost_atol
+        worst_dec = float(np.max(excess / allowed)) if excess.size else math.nan
+        x0, xK = float(np.linalg.norm(self.x[0])), float(np.linalg.norm(self.x[-1]))
+        cmp = Check.compare
+        return (
+            cmp("J*(x_k+1) - J*(x_k) + stage(x_k, u_k) <= 0 (worst k, in units of the solver tolerance)", "Theorem 3 proof", worst_dec, "<=", 1.0),
+            cmp("a_d(t) inside rho_0|k P between samples (worst margin)", "Lemma 1", self.min_polytope_margin, ">=", -constraint_tol),
+            cmp("||a_d(t)|| <= rho(t) between samples (worst margin)", "eq. (TV cons coupled)", self.min_ball_margin, ">=", -constraint_tol),
+            cmp("thrust T(t) >= delta (minimum)", "eq. (constraint), eq. (R(t))", self.min_thrust, ">=", self.delta - constraint_tol),
+            cmp("thrust T(t) <= T_max (maximum)", "eq. (constraint)", self.max_thrust, "<=", self.T_max + constraint_tol),
+            cmp("error converges: ||x_K|| / ||x_0||", "Theorem 3 (UGAS)", xK / x0 if x0 > 0 else 0.0, "<=", converge_ratio),
+            cmp("steps without an optimal solve", "solver outcome", float(self.inaccurate), "<=", 0.0),
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """The figures of the run as JSON-ready data (keys of ``mpccert simulate --json``)."""
+        def num(v: float) -> float | None:
+            return float(v) if math.isfinite(v) else None
+
+        return {
+            "controller": self.controller,
+            "backend": self.backend,
+            "rmse": [float(v) for v in self.rmse],
+            "rmse_combined": self.rmse_combined,
+            "min_polytope_margin": self.min_polytope_margin,
+            "min_ball_margin": self.min_ball_margin,
+            "min_thrust": self.min_thrust,
+            "max_thrust": self.max_thrust,
+            "max_cost_increase": num(self.max_cost_increase),
+            "fallbacks": self.fallbacks,
+            "inaccurate": self.inaccurate,
+            "retries": self.retries,
+            "median_solve_ms": float(np.median(self.solve_s) * 1e3),
+            "wall_s": self.wall_s,
+            "checks": [c.to_dict() for c in self.checks()],
+        }
+
+
+def simulate_outer_loop(
+    mpc: TrackingMPC,
+    reference: Any,
+    margin: Any,
+    x0: Any,
+    *,
+    steps: int | None = None,
+    controller: str = "",
+    samples_per_interval: int = 20,
+) -> SimulationResult:
+    r"""Run the outer loop :math:`x_{k+1} = A_d x_k + B_d u_k` under the MPC.
+
+    Parameters
+    ----------
+    mpc : TrackingMPC
+        The controller (its certificate supplies the model and the radii).
+    reference : FlatReference
+        For :math:`\bar T(t)\bar z_B(t)` (thrust) along the run.
+    margin : ThrustMargin
+        For the true :math:`\rho(t)` between samples (for the Baseline, the
+        *time-varying* margin, not the constant one the controller uses).
+    x0 : (12,) array_like
+        Initial error (block order), e.g. :func:`initial_error_at_rest`.
+    steps : int, optional
+        Number of MPC steps; default all the radii cover (the run).
+    controller : str, optional
+        A label for the result.
+    samples_per_interval : int, optional
+        Fine-grid points per sampling interval for the inter-sample checks
+        (endpoints included); default 20.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    x0 = as_float_array("x0", x0, (STATE_DIM,))
+    S = as_positive_int("samples_per_interval", samples_per_interval)
+    if S < 2:
+        raise InvalidParameterError(f"samples_per_interval must be >= 2; got {S}.")
+    K = mpc.steps if steps is None else as_positive_int("steps", steps)
+    if K > mpc.steps:
+        raise InvalidParameterError(f"steps = {K} exceeds the {mpc.steps} steps the radii cover.")
+    cert = mpc.certificate
+    model = cert.model
+    h, gamma = model.h, model.gamma
+    F = cert.polytope.rows
+    t_start = time.perf_counter()
+
+    xs = np.empty((K + 1, STATE_DIM))
+    us = np.empty((K, 3))
+    xs[0] = x0
+    status: list[str] = []
+    raw: list[str] = []
+    fallback = np.zeros(K, dtype=bool)
+    solve_s = np.empty(K)
+    iters = np.empty(K, dtype=np.int64)
+    cost = np.empty(K)
+    for k in range(K):
+        st = mpc.step(xs[k], k)
+        us[k] = st.u
+        status.append(st.status)
+        raw.append(st.raw_status)
+        fallback[k] = st.fallback
+        solve_s[k] = st.solve_s
+        iters[k] = st.iterations
+        cost[k] = st.cost
+        xs[k + 1] = model.A_d @ xs[k] + model.B_d @ st.u
+
+    # exact inter-sample a_d(t), eq. (a(t) coupled)
+    tau = np.linspace(0.0, h, S)
+    a_c, b_c, r_c = filter_coefficients(tau, gamma)
+    ad = (
+        a_c[None, :, None] * xs[:K, None, ACCELERATION]
+        + b_c[None, :, None] * xs[:K, None, FILTER]
+        + r_c[None, :, None] * us[:, None, :]
+    ).reshape(-1, 3)
+    t_fine = (h * np.arange(K)[:, None] + tau[None, :]).ravel()
+    rho_fine = margin.rho(t_fine)
+    radius = np.repeat(np.asarray(cert.rho_k[:K]), S)
+    gauge = np.max(np.abs(ad @ F.T), axis=1)
+    thrust = np.linalg.norm(ad + reference.thrust_vector(t_fine), axis=1)
+    stage = np.einsum("ij,jk,ik->i", xs[:K], cert.Q, xs[:K]) + np.einsum("ij,jk,ik->i", us, cert.R, us)
+    V = cert.terminal_cost(xs)
+    wall = time.perf_counter() - t_start
+    for arr in (xs, us, fallback, solve_s, iters, cost, ad, t_fine, rho_fine, radius, gauge, thrust, stage, V):
+        arr.setflags(write=False)
+    return SimulationResult(
+        controller=controller, backend=mpc.backend, t=h * np.arange(K + 1), x=xs, u=us,
+        status=tuple(status), raw_status=tuple(raw), fallback=fallback, solve_s=solve_s, iterations=iters, cost=cost,
+        stage=stage, V=V, t_fine=t_fine, a_d_fine=ad, rho_fine=rho_fine,
+        constraint_radius_fine=radius, polytope_gauge_fine=gauge, thrust_fine=thrust,
+        T_max=margin.T_max, delta=margin.delta, wall_s=wall,
+    )

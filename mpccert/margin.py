@@ -40,7 +40,9 @@ FloatArray = npt.NDArray[np.float64]
 class SupportsThrust(Protocol):
     """Anything with a vectorised reference thrust ``thrust(t) -> (n,)``."""
 
-    def thrust(self, t: Any) -> FloatArray: ...
+    def thrust(self, t: Any) -> FloatArray:
+        """Reference thrust :math:`\bar T(t)` [m/s²] at the times ``t``, shape ``(n,)``."""
+        ...
 
 
 @dataclass(frozen=True, eq=False)

@@ -339,6 +339,13 @@ def _html(blocks: Sequence[Block], title: str) -> str:
         elif isinstance(b, _Figure):
             out.append(f'<figure><img src="{html.escape(b.file)}" alt="{html.escape(b.caption)}">'
                        f"<figcaption>{html.escape(b.caption)}</figcaption></figure>")
+    # Records on <body data-images-loaded="k/n"> how many figures decoded, so a
+    # headless browser check (tests/test_report.py) can see that they load.
+    out.append(
+        "<script>window.addEventListener('load',function(){var im=document.images,k=0;"
+        "for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0){k++;}}"
+        "document.body.setAttribute('data-images-loaded',k+'/'+im.length);});</script>"
+    )
     out.append("</body></html>")
     return "\n".join(out)
 

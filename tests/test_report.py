@@ -1,0 +1,80 @@
+"""The certificate report: content, self-containment, and that a browser shows its figures."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from mpccert.report import write_report
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+
+
+def _check_self_contained(html: str, out: Path) -> list[str]:
+    srcs = re.findall(r'src="([^"]+)"', html)
+    assert srcs, "the report has figures"
+    for src in srcs:
+        assert "://" not in src and not src.startswith("/"), f"{src} is not a relative file"
+        assert (out / src).is_file(), f"{src} is missing"
+        assert (out / src).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "http://" not in html and "https://" not in html
+    return srcs
+
+
+def test_report_without_simulation(paper, tmp_path):
+    rep = write_report(paper, tmp_path, simulate=False)
+    assert rep.holds
+    md, html = rep.markdown.read_text(), rep.html.read_text()
+    cert = paper.certify()
+    for c in cert.checks:
+        assert c.name in md
+    for symbol in ["rho*", "kappa", "L_u", "lambda", "Theta", "eq. (lambda eq)", "eq. (theta)", "eq. (h/gam cons)"]:
+        assert symbol in md, symbol
+    assert "worst" in md and str(cert.hgamma.worst_k) in md
+    srcs = _check_self_contained(html, tmp_path)
+    assert {"hgamma.png", "rho.png", "polytope.png"} <= set(srcs)
+    assert "Verdict: every hypothesis" in md
+
+
+def test_report_marks_failing_design(paper, tmp_path):
+    import copy
+
+    from mpccert.scenario import parse_scenario
+
+    values = copy.deepcopy(paper.values)
+    values["outer_loop"]["gamma"] = 0.5
+    data = {**values[""], **{k: v for k, v in values.items() if k}}
+    for sec in ("vehicle", "reference", "outer_loop", "certificate"):
+        data[sec] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in data[sec].items()}
+    bad = parse_scenario(data, source="gamma=0.5")
+    rep = write_report(bad, tmp_path, simulate=True)
+    assert not rep.holds
+    md = rep.markdown.read_text()
+    assert "FAIL" in md and "h/gamma condition" in md
+    assert 'class="fail"' in rep.html.read_text()
+
+
+@pytest.mark.slow
+def test_full_report_renders_in_headless_chromium(paper, tmp_path):
+    if CHROMIUM is None:
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    rep = write_report(paper, tmp_path)
+    assert rep.holds
+    srcs = _check_self_contained(rep.html.read_text(), tmp_path)
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={tmp_path / 'profile'}", "--allow-file-access-from-files",
+             "--virtual-time-budget=5000"]
+    dom = subprocess.run([CHROMIUM, *flags, "--dump-dom", rep.html.as_uri()],
+                         capture_output=True, text=True, timeout=120).stdout
+    m = re.search(r'data-images-loaded="(\d+)/(\d+)"', dom)
+    assert m, "the load script did not run"
+    assert m.group(1) == m.group(2) == str(len(srcs)), m.group(0)
+    shot = tmp_path / "screenshot.png"
+    subprocess.run([CHROMIUM, *flags, "--window-size=1280,2000", f"--screenshot={shot}", rep.html.as_uri()],
+                   capture_output=True, timeout=120, check=True)
+    assert shot.is_file() and shot.stat().st_size > 20_000

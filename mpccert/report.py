@@ -17,6 +17,7 @@ from __future__ import annotations
 import datetime as _dt
 import html
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -150,26 +151,19 @@ def build_blocks(
         _Heading(f"mpccert certificate report: {scenario.name}", 1),
         _Para(
             f"Generated {_dt.datetime.now().strftime('%Y-%m-%d %H:%M')} by mpccert {__version__} from {scenario.source}. "
-            "Equation labels refer to Izadi et al., *High-Performance Trajectory Tracking MPC for Quadcopters with "
-            "Coupled Time-Varying Constraints and Stability Proofs*."
+            "Equation labels refer to Izadi et al., \"High-Performance Trajectory Tracking MPC for Quadcopters with "
+            "Coupled Time-Varying Constraints and Stability Proofs\"."
         ),
         _Para(
             ("**Verdict: every hypothesis and inequality of Theorems 1–3 and Lemma 4 holds for this design**"
              if cert.holds else f"**Verdict: {len(cert.failed)} check(s) FAIL — the guarantees of Theorem 3 do not apply**"),
             "ok" if cert.holds else "fail",
         ),
-        _Heading("Scenario"),
-        _Table(
-            ("key", "value"),
-            tuple(
-                (f"{sec + '.' if sec else ''}{k}", str(v))
-                for sec, table in scenario.values.items() for k, v in table.items()
-            ),
+        _Para(
+            f"Key figures: ρ* = {_fmt(cert.rho_star)} m/s² (Lemma 4), u_max = {_fmt(cert.u_max)} m/s², "
+            f"κ = {_fmt(cert.kappa)} (κ_sup = {_fmt(cert.kappa_sup)}), L_u = {_fmt(cert.L_u)}, λ = {_fmt(cert.lam)}, "
+            f"Θ = {_fmt(cert.theta)}; h/γ condition margin {_fmt(cert.hgamma.margin)} at k = {cert.hgamma.worst_k}."
         ),
-        _Heading("Certificate quantities"),
-        _Para(f"Polytope {cert.polytope.name}; M_c by the {cert.mc.method} method; h = {cert.model.h:g} s, "
-              f"γ = {cert.model.gamma:g} s, N = {cert.horizon}."),
-        _Table(("quantity", "value", "paper"), tuple((s, _fmt(v), e) for s, e, v in cert.quantities())),
         _Heading("Checks"),
         _Para("Each row is one hypothesis or inequality; margin > 0 means it holds with that much room."),
         _Table(
@@ -177,6 +171,18 @@ def build_blocks(
             tuple((c.name, _fmt(c.value), c.relation, _fmt(c.bound), _fmt(c.margin), "yes" if c.holds else "NO", c.equation)
                   for c in cert.checks),
             tuple(not c.holds for c in cert.checks),
+        ),
+        _Heading("Certificate quantities"),
+        _Para(f"Polytope {cert.polytope.name}; M_c by the {cert.mc.method} method; h = {cert.model.h:g} s, "
+              f"γ = {cert.model.gamma:g} s, N = {cert.horizon}."),
+        _Table(("quantity", "value", "paper"), tuple((s, _fmt(v), e) for s, e, v in cert.quantities())),
+        _Heading("Scenario"),
+        _Table(
+            ("key", "value"),
+            tuple(
+                (f"{sec + '.' if sec else ''}{k}", str(v))
+                for sec, table in scenario.values.items() for k, v in table.items()
+            ),
         ),
     ]
     tick("figures")
@@ -288,7 +294,8 @@ def _md(blocks: Sequence[Block]) -> str:
         if isinstance(b, _Heading):
             out += ["#" * b.level + " " + b.text, ""]
         elif isinstance(b, _Para):
-            out += [b.text, ""]
+            # only **bold** is markup: escape every other asterisk (rho*, U'')
+            out += [re.sub(r"(?<!\*)\*(?!\*)", r"\\*", b.text), ""]
         elif isinstance(b, _Table):
             out.append("| " + " | ".join(b.header) + " |")
             out.append("|" + "---|" * len(b.header))
@@ -296,7 +303,7 @@ def _md(blocks: Sequence[Block]) -> str:
                 out.append("| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |")
             out.append("")
         elif isinstance(b, _Figure):
-            out += [f"![{b.caption}]({b.file})", "", f"*{b.caption}*", ""]
+            out += [f"![{b.caption}]({b.file})", "", b.caption.replace("*", "\\*"), ""]
     return "\n".join(out)
 
 
@@ -314,10 +321,6 @@ def _inline(text: str) -> str:
     parts = escaped.split("**")
     for i in range(1, len(parts), 2):
         parts[i] = f"<strong>{parts[i]}</strong>"
-    escaped = "".join(parts)
-    parts = escaped.split("*")
-    for i in range(1, len(parts), 2):
-        parts[i] = f"<em>{parts[i]}</em>"
     return "".join(parts)
 
 

@@ -25,7 +25,7 @@ from .errors import (
     UncontrollableError,
 )
 from .layout import block_to_per_axis, per_axis_to_block, to_block
-from .margin import HGammaCondition, ThrustMargin, hgamma_condition
+from .margin import HGammaCondition, HGammaGrid, ThrustMargin, hgamma_condition, hgamma_grid
 from .model import OuterLoopModel
 from .polytope import (
     InscribedCube,
@@ -63,6 +63,7 @@ __all__ = [
     "ExpressionError",
     "FlatReference",
     "HGammaCondition",
+    "HGammaGrid",
     "InfeasibleReferenceError",
     "InputSetBounds",
     "InscribedCube",
@@ -89,6 +90,7 @@ __all__ = [
     "cube",
     "dodecahedron",
     "hgamma_condition",
+    "hgamma_grid",
     "icosahedron",
     "input_set_bounds",
     "lemma2_bounds",

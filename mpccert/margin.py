@@ -32,7 +32,7 @@ import scipy.optimize
 from ._validation import as_positive_int, as_scalar
 from .errors import InfeasibleReferenceError, InvalidParameterError
 
-__all__ = ["ThrustMargin", "HGammaCondition", "SupportsThrust", "hgamma_condition"]
+__all__ = ["ThrustMargin", "HGammaCondition", "HGammaGrid", "SupportsThrust", "hgamma_condition", "hgamma_grid"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -323,3 +323,87 @@ class ThrustMargin:
             f"the reference is infeasible: rho(t) = {float(rho[first]):.6g} <= 0 first at "
             f"t = {t0:.6g} s ({which}); {fix}."
         )
+
+
+@dataclass(frozen=True, eq=False)
+class HGammaGrid:
+    r"""The h/γ condition over a grid of sampling periods and filter time constants.
+
+    Attributes
+    ----------
+    h, gamma : (n_h,), (n_g,) ndarray
+        The grid.
+    min_ratio : (n_h,) ndarray
+        :math:`\min_k \rho(k+1)/\rho(k)` for each ``h`` (it depends on ``h``
+        only, through the intervals of eq. R(k)).
+    bound : (n_h, n_g) ndarray
+        :math:`e^{-h/\gamma}(1 + h/\gamma)`.
+    margin : (n_h, n_g) ndarray
+        ``min_ratio[:, None] - bound``; the condition holds where it is > 0.
+    """
+
+    h: FloatArray
+    gamma: FloatArray
+    min_ratio: FloatArray
+    bound: FloatArray
+    margin: FloatArray
+
+    @property
+    def holds(self) -> npt.NDArray[np.bool_]:
+        """Where eq. (h/gam cons) holds, ``(n_h, n_g)``."""
+        return self.margin > 0
+
+    def largest_gamma(self, h: float) -> float | None:
+        """The largest grid γ for which the condition holds at the grid value ``h`` (None if none)."""
+        i = int(np.argmin(np.abs(self.h - h)))
+        if not np.isclose(self.h[i], h):
+            raise InvalidParameterError(f"h = {h} is not on the grid {self.h.tolist()}.")
+        ok = self.holds[i]
+        return float(self.gamma[ok].max()) if ok.any() else None
+
+
+def hgamma_grid(
+    reference: SupportsThrust,
+    *,
+    T_max: float,
+    delta: float,
+    duration: float,
+    horizon: int,
+    h_values: Any,
+    gamma_values: Any,
+) -> HGammaGrid:
+    r"""Evaluate the h/γ condition (eq. h/gam cons) for every pair of a grid.
+
+    For a design that fails the condition this says which sampling periods
+    and filter time constants repair it.  :math:`\rho(k)` is computed once
+    per ``h``; the bound :math:`e^{-r}(1+r)` falls as :math:`r = h/\gamma`
+    grows, so for a fixed ``h`` a *smaller* γ always helps, and for a fixed γ
+    a longer ``h`` can help too (the bound falls faster than the ratio).
+
+    Parameters
+    ----------
+    reference : SupportsThrust
+    T_max, delta, duration, horizon
+        As for :class:`ThrustMargin`; ``duration`` must be a whole number of
+        every ``h``.
+    h_values, gamma_values : (n_h,), (n_g,) array_like
+        Positive values.
+
+    Returns
+    -------
+    HGammaGrid
+    """
+    from ._validation import as_float_array
+
+    hs = np.atleast_1d(as_float_array("h_values", h_values))
+    gs = np.atleast_1d(as_float_array("gamma_values", gamma_values))
+    for name, arr in (("h_values", hs), ("gamma_values", gs)):
+        if arr.ndim != 1 or arr.size == 0 or np.any(arr <= 0):
+            raise InvalidParameterError(f"{name} must be a non-empty 1-D array of positive values; got {arr.tolist()}.")
+    min_ratio = np.empty(hs.size)
+    for i, h in enumerate(hs):
+        m = ThrustMargin(reference, T_max, delta, float(h), duration=duration, horizon=horizon)
+        min_ratio[i] = float(np.min(m.rho_k[1:] / m.rho_k[:-1]))
+    r = hs[:, None] / gs[None, :]
+    bound = np.exp(-r) * (1.0 + r)
+    return HGammaGrid(hs, gs, min_ratio, bound, min_ratio[:, None] - bound)

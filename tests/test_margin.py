@@ -431,3 +431,23 @@ def test_paper_scenario_hgamma(paper_margin):
     bad = m.hgamma(0.5)
     assert not bad.holds and bad.violations.size > 0 and bad.margin < 0
     np.testing.assert_array_equal(bad.violations, np.flatnonzero(~(ratios > math.exp(-0.1) * 1.1)))
+
+
+def test_hgamma_grid_matches_pointwise_condition():
+    from mpccert import FlatReference, ThrustMargin, hgamma_condition, hgamma_grid
+
+    ref = FlatReference.paper()
+    grid = hgamma_grid(ref, T_max=45.21, delta=1.0, duration=5.0, horizon=5,
+                       h_values=[0.025, 0.05], gamma_values=[0.05, 0.1, 0.5])
+    for i, h in enumerate(grid.h):
+        m = ThrustMargin(ref, 45.21, 1.0, float(h), duration=5.0, horizon=5)
+        for j, g in enumerate(grid.gamma):
+            hg = hgamma_condition(m.rho_k, h / g)
+            assert grid.margin[i, j] == pytest.approx(hg.margin, abs=1e-14)
+            assert bool(grid.holds[i, j]) == hg.holds
+    # gamma = 0.5 fails, 0.1 holds at h = 0.05 (the paper's design)
+    assert grid.largest_gamma(0.05) == 0.1
+    with pytest.raises(InvalidParameterError, match="not on the grid"):
+        grid.largest_gamma(0.07)
+    with pytest.raises(InvalidParameterError, match="gamma_values"):
+        hgamma_grid(ref, T_max=45.21, delta=1.0, duration=5.0, horizon=5, h_values=[0.05], gamma_values=[-1.0])

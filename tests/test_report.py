@@ -41,16 +41,7 @@ def test_report_without_simulation(paper, tmp_path):
 
 
 def test_report_marks_failing_design(paper, tmp_path):
-    import copy
-
-    from mpccert.scenario import parse_scenario
-
-    values = copy.deepcopy(paper.values)
-    values["outer_loop"]["gamma"] = 0.5
-    data = {**values[""], **{k: v for k, v in values.items() if k}}
-    for sec in ("vehicle", "reference", "outer_loop", "certificate"):
-        data[sec] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in data[sec].items()}
-    bad = parse_scenario(data, source="gamma=0.5")
+    bad = paper.updated({"outer_loop.gamma": 0.5}, source="gamma=0.5")
     rep = write_report(bad, tmp_path, simulate=True)
     assert not rep.holds
     md = rep.markdown.read_text()

@@ -137,3 +137,15 @@ def test_certify_override_validation(paper):
 def test_scenario_builds_each_object_once(paper):
     assert paper.model() is paper.model()
     assert paper.margin() is paper.margin()
+
+
+def test_updated_revalidates_and_round_trips(paper):
+    same = parse_scenario(paper.to_dict())
+    assert same.values == paper.values
+    s = paper.updated({"outer_loop.gamma": 0.5, "duration": 10.0})
+    assert s["outer_loop.gamma"] == 0.5 and s["duration"] == 10.0
+    assert paper["outer_loop.gamma"] == 0.1  # the original is untouched
+    with pytest.raises(ScenarioError, match="unknown scenario key 'outer_loop.gama'"):
+        paper.updated({"outer_loop.gama": 0.5})
+    with pytest.raises(ScenarioError, match="outer_loop.h must be a number"):
+        paper.updated({"outer_loop.h": "fast"})

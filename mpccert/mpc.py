@@ -150,6 +150,26 @@ def controller_certificate(scenario: Any, controller: str, **overrides: Any) -> 
     )
 
 
+def _clarabel_settings(settings: Mapping[str, Any] | None) -> Any:
+    """``clarabel.DefaultSettings`` for the MPC, with the user's settings applied and checked."""
+    import clarabel
+
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.presolve_enable = False
+    st.input_sparse_dropzeros = False
+    for key, value in dict(settings or {}).items():
+        if key.startswith("_") or not hasattr(st, key) or callable(getattr(st, key)):
+            raise InvalidParameterError(
+                f"solver_settings: Clarabel has no setting {key!r} (see clarabel.DefaultSettings)."
+            )
+        try:
+            setattr(st, key, value)
+        except (TypeError, ValueError) as exc:
+            raise InvalidParameterError(f"solver_settings[{key!r}] = {value!r} is not accepted by Clarabel: {exc}.") from exc
+    return st
+
+
 def _cholesky_factor(M: FloatArray) -> FloatArray:
     """L with M = L^T L (upper Cholesky factor)."""
     return np.linalg.cholesky(0.5 * (M + M.T)).T
@@ -236,14 +256,7 @@ class _FastProblem:
             clarabel.SecondOrderConeT(1 + n),
             clarabel.PowerConeT(1.0 / 3.0),
         ]
-        st = clarabel.DefaultSettings()
-        st.verbose = False
-        st.presolve_enable = False
-        st.input_sparse_dropzeros = False
-        for key, value in dict(settings or {}).items():
-            if not hasattr(st, key):
-                raise InvalidParameterError(f"solver_settings: Clarabel has no setting {key!r}.")
-            setattr(st, key, value)
+        st = _clarabel_settings(settings)
         self.settings = st
         self.solver = clarabel.DefaultSolver(self.P, self.q, self.A, self.b, self.cones, st)
         self._clarabel = clarabel
@@ -274,17 +287,24 @@ class _FastProblem:
         # tau' y^2 >= sigma'^3  <=>  scale^2 tau' >= (scale sigma')^3, so the
         # unscaled tau = scale^2 tau' and the cost q stays fixed.
         b[-2] = scale ** -0.5
-        self.solver.update(b=b)
-        sol = self.solver.solve()
+        try:
+            self.solver.update(b=b)
+            sol = self.solver.solve()
+        except Exception as exc:  # a Rust panic or a data error from Clarabel: a status, not a crash
+            return f"solver_error: {type(exc).__name__}: {exc}", -1, None
         raw = str(sol.status)
         iterations = int(sol.iterations)
         if raw != "Solved" and self.retry:
-            second = self._retry()
-            second.update(b=b)
-            sol2 = second.solve()
-            iterations += int(sol2.iterations)
-            if str(sol2.status) == "Solved":
-                sol, raw = sol2, f"Solved (retry; first attempt {raw})"
+            try:
+                second = self._retry()
+                second.update(b=b)
+                sol2 = second.solve()
+            except Exception:  # noqa: BLE001 - keep the first outcome
+                sol2 = None
+            if sol2 is not None:
+                iterations += int(sol2.iterations)
+                if str(sol2.status) == "Solved":
+                    sol, raw = sol2, f"Solved (retry; first attempt {raw})"
         if not raw.startswith("Solved") and raw != "AlmostSolved":
             return raw, iterations, None
         z = scale * np.asarray(sol.x)
@@ -296,7 +316,7 @@ class _FastProblem:
 class _CvxpyProblem:
     """The MPC as a DPP cvxpy problem with Parameters ``x0`` and ``rho``."""
 
-    def __init__(self, cert: Certificate, settings: Mapping[str, Any] | None) -> None:
+    def __init__(self, cert: Certificate, settings: Mapping[str, Any] | None, *, retry: bool = True) -> None:
         import cvxpy as cp
 
         self._cp = cp
@@ -326,7 +346,11 @@ class _CvxpyProblem:
         terminal = cert.theta * cp.quad_form(x[:, N], cert.M_q) + cert.theta * cert.lam * tau
         self.problem = cp.Problem(cp.Minimize(stage + terminal), cons)
         self.x, self.u = x, u
-        self.settings = dict(settings or {})
+        _clarabel_settings(settings)  # reject unknown names now, not at the first step
+        # warm_start=False: cvxpy would otherwise reuse its cached Clarabel
+        # solver, and a solve would depend on the ones before it.
+        self.settings = {"warm_start": False, **dict(settings or {})}
+        self.retry = retry
         if not self.problem.is_dpp():  # pragma: no cover - a construction error, not user input
             raise AssertionError("the MPC problem must be DPP")
 
@@ -335,23 +359,37 @@ class _CvxpyProblem:
         self.x0.value = x0 / scale
         self.rho.value = rho / scale
         self.y.value = scale ** -0.5
-        try:
-            self.problem.solve(solver=cp.CLARABEL, **self.settings)
-        except cp.error.SolverError as exc:
-            return f"solver_error: {exc}", -1, None
-        raw = str(self.problem.status)
-        iters = self.problem.solver_stats.num_iters if self.problem.solver_stats else -1
-        n_it = int(iters) if iters is not None else -1
-        if raw in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.u.value is not None:
+        raw, n_it = self._solve_once(self.settings)
+        if raw != cp.OPTIMAL and self.retry:
+            retry_settings = {**self.settings, "max_step_fraction": RETRY_MAX_STEP_FRACTION}
+            raw2, n_it2 = self._solve_once(retry_settings)
+            n_it += max(n_it2, 0)
+            if raw2 == cp.OPTIMAL:
+                raw = f"optimal (retry; first attempt {raw})"
+        if raw.startswith("optimal (retry"):
+            raw_ok = True
+        else:
+            raw_ok = raw in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+        if raw_ok and self.u.value is not None:
             x = scale * np.asarray(self.x.value).T
             x[0] = x0
             return raw, n_it, (x, scale * np.asarray(self.u.value).T)
         return raw, n_it, None
 
+    def _solve_once(self, settings: Mapping[str, Any]) -> tuple[str, int]:
+        cp = self._cp
+        try:
+            self.problem.solve(solver=cp.CLARABEL, **settings)
+        except cp.error.SolverError as exc:
+            return f"solver_error: {exc}", -1
+        stats = self.problem.solver_stats
+        iters = stats.num_iters if stats is not None and stats.num_iters is not None else -1
+        return str(self.problem.status), int(iters)
+
 
 def _normalise_status(raw: str) -> str:
     key = raw.lower()
-    if key in ("solved", "optimal") or key.startswith("solved (retry"):
+    if key in ("solved", "optimal") or key.startswith(("solved (retry", "optimal (retry")):
         return _OPTIMAL
     if key in ("almostsolved", "optimal_inaccurate"):
         return "inaccurate"
@@ -383,7 +421,7 @@ class TrackingMPC:
     scale_floor : float, optional
         Lower limit of the problem scale :math:`s` (see Notes); default 1.
     retry : bool, optional
-        Fast path only: when Clarabel does not end ``Solved``, solve the
+        When Clarabel does not end ``Solved`` (``optimal`` through cvxpy), solve the
         same data once more with shorter interior-point steps
         (:data:`RETRY_MAX_STEP_FRACTION`) before falling back (default
         True).  ``MPCStep.raw_status`` then reads
@@ -400,7 +438,7 @@ class TrackingMPC:
     keeps the objective fixed and moves the extra factor into the power cone,
     :math:`(\tau', s^{-1/2}, \sigma')`, so only the right-hand side changes
     between steps and Clarabel's equilibration stays valid; the cvxpy path
-    passes the cubic weight :math:`s\Theta\lambda` as a Parameter.  On the
+    passes the same :math:`y = s^{-1/2}` as a Parameter.  On the
     paper scenario (C-MPC, from rest at the origin) the unscaled problem has
     1 failed solve in 500 (InsufficientProgress at an error of about 15),
     the scaled one none.  The floor matters: scaling *small* states up
@@ -442,7 +480,7 @@ class TrackingMPC:
         self._scale_floor = as_scalar("scale_floor", scale_floor, positive=True)
         self._problem: _FastProblem | _CvxpyProblem = (
             _FastProblem(certificate, solver_settings, retry=retry) if backend == "fast"
-            else _CvxpyProblem(certificate, solver_settings)
+            else _CvxpyProblem(certificate, solver_settings, retry=retry)
         )
         self._last_k_max = certificate.rho_k.size - certificate.horizon - 1
 
@@ -490,6 +528,8 @@ class TrackingMPC:
             and ``u`` is the fallback.
         """
         x = as_float_array("x", x, (STATE_DIM,))
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+            raise InvalidParameterError(f"k must be an integer sample index; got {k!r}.")
         rho = self.radii(int(k))
         N = self.horizon
         t0 = time.perf_counter()

@@ -183,7 +183,57 @@ def _simulation_table(results: Sequence[object]) -> str:
 
 
 def _cmd_simulate_cascade(args: argparse.Namespace, scenario: Scenario, names: list[str]) -> int:
-    raise _UsageError("--cascade is not available yet")
+    import numpy as np
+
+    from .cascade import InitialCondition, cascade_summary, paper_table, plot_cascade, simulate_cascade
+    from .quadrotor import RigidBodyState
+
+    initial = None
+    if args.initial_error:
+        e = np.array(_parse_initial_error(args.initial_error))
+        ref = scenario.reference()
+        body = InitialCondition.from_scenario(scenario).body
+        # p~ = p_bar - p, v~ = v_bar - v: the body starts at p_bar(0) - p~, v_bar(0) - v~
+        body = RigidBodyState(ref.position(0.0)[0] - e[0:3], ref.velocity(0.0)[0] - e[3:6], body.R, body.omega)
+        initial = InitialCondition(body, a_d=e[6:9], eta=e[9:12])
+    results = [
+        simulate_cascade(scenario, controller=name, x_initial=initial, backend=args.backend) for name in names
+    ]
+    summaries = [cascade_summary(r) for r in results]
+    if args.json:
+        print(json.dumps(summaries, indent=2))
+    else:
+        paper = paper_table()
+        print(f"scenario: {scenario.name} ({scenario.source}); full cascade, back end {args.backend}")
+        head = (f"{'controller':<10} {'RMSE x, y, z [m]':>22} {'comb.':>6} {'paper RMSE':>20} {'comb.':>6} "
+                f"{'T min':>6} {'T max':>6} {'att. err.':>9} {'fallb.':>6} {'med. ms':>7} {'paper ms':>8} {'wall s':>6}")
+        print(head)
+        print("-" * len(head))
+        for sm in summaries:
+            ref = paper.get(sm["controller"], {})
+            pr = ref.get("rmse")
+            print(
+                f"{sm['controller']:<10} {', '.join(f'{v:.3f}' for v in sm['rmse']):>22} {sm['rmse_combined']:>6.3f} "
+                f"{', '.join(f'{v:.2f}' for v in pr) if pr else '':>20} {ref.get('rmse_combined', float('nan')):>6.2f} "
+                f"{sm['min_thrust']:>6.2f} {sm['max_thrust']:>6.2f} {sm['max_attitude_error_final']:>9.2e} "
+                f"{sm['fallbacks']:>6d} {sm['median_solve_ms']:>7.2f} {ref.get('avg_time_ms', float('nan')):>8.2f} "
+                f"{sm['wall_s']:>6.2f}"
+            )
+        print("att. err.: largest attitude-error angle over the last second [rad]; paper columns: its table "
+              "(its initial condition is not stated; ours is in docs/cascade.md).")
+        for r, sm in zip(results, summaries):
+            for c in r.checks():
+                if not c.holds:
+                    print(f"  {sm['controller']}: FAIL {c.name}: {c.value:.6g} {c.relation} {c.bound:.6g} ({c.equation})")
+    if args.plot:
+        try:
+            files = plot_cascade(results, args.plot)
+        except OSError as exc:
+            raise _UsageError(f"cannot write plots to {args.plot!r}: {exc.strerror or exc}") from exc
+        if not args.json:
+            print(f"wrote {len(files)} figures to {args.plot}")
+    ok = all(c.holds for r in results for c in r.checks())
+    return EXIT_OK if ok else EXIT_CHECK_FAILED
 
 
 def _terminal_progress(label: str, done: int, total: int) -> None:

@@ -50,6 +50,10 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "g": _Key("number", 9.81, "gravitational acceleration [m/s^2]"),
         "drag": _Key("numbers3", _REQUIRED, "mass-normalised drag d_x, d_y, d_z [1/s]"),
         "T_max": _Key("number", _REQUIRED, "maximal mass-normalised thrust [m/s^2], > g"),
+        "J": _Key("weight3", (2.5e-3, 2.1e-3, 4.3e-3), "inertia J [kg m^2]: 3 diagonal entries or a 3x3 matrix (the paper prints g m^2)"),
+        "A": _Key("weight3", (0.1, 0.1, 0.1), "torque per body velocity, the term A R^T v [N s]: 3 diagonal entries or a 3x3 matrix"),
+        "C": _Key("weight3", (0.5, 0.5, 0.5), "rotational damping, the term C omega [N m s]: 3 diagonal entries or a 3x3 matrix"),
+        "tau_g": _Key("numbers3", (0.0, 0.0, 0.0), "gyroscopic torque tau_g [N m]"),
     },
     "reference": {
         "position": _Key("strings3", _REQUIRED, "p_bar(t): three expressions in t [m], NED"),
@@ -64,6 +68,18 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "Q_layout": _Key("string", _REQUIRED, "layout Q is written in: 'per-axis' or 'block'"),
         "R": _Key("weight3", _REQUIRED, "stage input weight: 3 diagonal entries or a 3x3 matrix"),
         "polytope": _Key("string", _REQUIRED, "the set U: 'dodecahedron' (C-MPC), 'cube' (D-MPC), 'octahedron', 'icosahedron', 'sphere-fibonacci-<n>', 'geodesic-<f>'"),
+    },
+    "inner_loop": {
+        "K_omega_factor": _Key("number", 30.0, "K_omega = K_omega_factor * J (eq. tau)"),
+        "K_R_factor": _Key("number", 70.0, "K_R = K_R_factor * J (eq. tau)"),
+        "k": _Key("numbers3", (4.5, 5.0, 5.5), "attitude weights k_1, k_2, k_3 > 0 (eq. tau)"),
+    },
+    "simulation": {
+        "initial_position": _Key("numbers3", (0.0, 0.0, 0.0), "p(0) of the cascade run [m], NED"),
+        "initial_velocity": _Key("numbers3", (0.0, 0.0, 0.0), "v(0) [m/s]"),
+        "initial_yaw": _Key("number", None, "heading of the level initial attitude [rad]; absent: psi_bar(0)"),
+        "initial_angular_velocity": _Key("numbers3", (0.0, 0.0, 0.0), "omega(0) [rad/s]"),
+        "substeps": _Key("int", 25, "RK4 steps per MPC sample h of the cascade run"),
     },
     "certificate": {
         "mc_method": _Key("string", "lyapunov", "'lyapunov' or 'sdp'"),
@@ -156,6 +172,44 @@ class Scenario:
         """The scenario's ``name``."""
         return str(self.values[""]["name"])
 
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as TOML-shaped data (tuples as lists, unset optional keys left out)."""
+
+        def plain(v: Any) -> Any:
+            return [plain(x) for x in v] if isinstance(v, (tuple, list)) else v
+
+        out: dict[str, Any] = {k: plain(v) for k, v in self.values[""].items() if v is not None}
+        for section, table in self.values.items():
+            if section:
+                out[section] = {k: plain(v) for k, v in table.items() if v is not None}
+        return out
+
+    def updated(self, changes: dict[str, Any], *, source: str | None = None) -> "Scenario":
+        """A new, re-validated scenario with some values replaced.
+
+        Parameters
+        ----------
+        changes : dict
+            ``{"outer_loop.gamma": 0.5, "duration": 10.0, ...}``; each key must
+            exist in :data:`SCHEMA`.
+        source : str, optional
+            Label of the new scenario; default ``"<source> (modified)"``.
+
+        Examples
+        --------
+        >>> s = paper_scenario().updated({"outer_loop.gamma": 0.5})
+        >>> s["outer_loop.gamma"]
+        0.5
+        """
+        data = self.to_dict()
+        for dotted, value in changes.items():
+            section, _, key = dotted.rpartition(".")
+            if section not in SCHEMA or key not in SCHEMA[section]:
+                raise ScenarioError(f"unknown scenario key {dotted!r}; see mpccert.scenario.SCHEMA.")
+            table = data if section == "" else data.setdefault(section, {})
+            table[key] = list(value) if isinstance(value, tuple) else value
+        return parse_scenario(data, source=source or f"{self.source} (modified)")
+
     def _once(self, key: str, build: Callable[[], Any], label: str) -> Any:
         if key not in self._cache:
             try:
@@ -180,6 +234,19 @@ class Scenario:
             "reference",
             lambda: FlatReference(r["position"], r["yaw"], g=v["g"], drag=v["drag"]),
             "[reference]",
+        )
+
+    def vehicle(self) -> Any:
+        """The :class:`~mpccert.quadrotor.QuadrotorParameters` of ``[vehicle]``."""
+        from .quadrotor import QuadrotorParameters
+
+        v = self.values["vehicle"]
+        return self._once(
+            "vehicle",
+            lambda: QuadrotorParameters(
+                g=v["g"], J=v["J"], drag=v["drag"], tau_g=v["tau_g"], A=v["A"], C=v["C"], T_max=v["T_max"]
+            ),
+            "[vehicle]",
         )
 
     def margin(self) -> Any:

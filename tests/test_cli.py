@@ -108,3 +108,27 @@ def test_unknown_key_exits_2(capsys, tmp_path):
     f.write_text(text)
     code, _, err = run(capsys, "certify", str(f))
     assert code == 2 and "outer_loop.hh" in err
+
+
+def test_simulate_outer_loop_json(capsys):
+    code, out, _ = run(capsys, "simulate", "--scenario", "paper", "--controller", "d-mpc", "--json")
+    assert code == 0
+    (d,) = json.loads(out)
+    for key in ["controller", "rmse", "rmse_combined", "min_polytope_margin", "min_ball_margin", "min_thrust",
+                "max_thrust", "max_cost_increase", "fallbacks", "inaccurate", "wall_s"]:
+        assert key in d, key
+    assert d["controller"] == "d-mpc" and len(d["rmse"]) == 3
+
+
+def test_simulate_cascade_json_and_initial_error(capsys):
+    code, out, _ = run(capsys, "simulate", "--scenario", "paper", "--cascade", "--controller", "baseline", "--json",
+                       "--initial-error", "0.1,-0.1,0.1,0,0,0")
+    assert code == 0
+    (d,) = json.loads(out)
+    assert "max_attitude_error_final" in d and d["controller"] == "baseline"
+    assert d["rmse_combined"] < 0.1  # starts next to the reference
+
+
+def test_simulate_bad_initial_error_exits_2(capsys):
+    code, _, err = run(capsys, "simulate", "--scenario", "paper", "--initial-error", "1,2,3")
+    assert code == 2 and "6 numbers" in err

@@ -313,6 +313,124 @@ class _FastProblem:
         return raw, iterations, (x, u)
 
 
+def _prediction_matrices(A: FloatArray, B: FloatArray, N: int) -> tuple[FloatArray, FloatArray]:
+    """``Phi[i] = A^i`` and ``Gamma[i]`` with ``x_i = Phi[i] x_0 + Gamma[i] U``, ``i = 0..N``."""
+    n, m = B.shape
+    Phi = np.empty((N + 1, n, n))
+    Gamma = np.zeros((N + 1, n, m * N))
+    Phi[0] = np.eye(n)
+    for i in range(1, N + 1):
+        Phi[i] = A @ Phi[i - 1]
+        Gamma[i] = A @ Gamma[i - 1]
+        Gamma[i][:, m * (i - 1) : m * i] = B
+    return Phi, Gamma
+
+
+class _UnconstrainedScreen:
+    r"""Exact solve of the MPC when no constraint is active at its optimum.
+
+    The MPC problem is convex.  If the minimiser of its objective *without*
+    the polytope constraints satisfies all of them strictly, it is the
+    constrained optimum too (the KKT conditions hold with zero multipliers).
+    That minimiser is found by Newton's method on the condensed objective
+
+    .. math::
+
+        f(U) = U^\top H U + 2x_k^\top G^\top U + \Theta\lambda\|y_0 + MU\|^3,
+        \qquad y_0 = L\Phi_N x_k,\ M = L\Gamma_N,
+
+    which is smooth and strongly convex (:math:`H \succ 0`), started from the
+    minimiser of its quadratic part, with a backtracking line search.  It
+    converges in a few iterations (3-6 on the paper scenario; it stops when
+    the Newton decrement is below ``rtol`` = 1e-16 times the objective, i.e.
+    at round-off); the screen then checks every constraint row, strictly.  If one is violated or Newton does not converge, the
+    step goes to the interior-point solver as usual.
+    """
+
+    def __init__(self, cert: Certificate, *, max_iter: int = 30, rtol: float = 1e-16) -> None:
+        import scipy.linalg
+
+        self._linalg = scipy.linalg
+        N, n, m = cert.horizon, STATE_DIM, INPUT_DIM
+        F = cert.polytope.rows
+        p = F.shape[0]
+        nu = m * N
+        Phi, Gamma = _prediction_matrices(cert.A_d, cert.B_d, N)
+        self.N, self.nu = N, nu
+        self._Phi, self._Gamma = Phi, Gamma
+        H = np.kron(np.eye(N), cert.R)
+        G = np.zeros((nu, n))
+        for i in range(1, N + 1):
+            W = cert.theta * cert.M_q if i == N else cert.Q
+            H += Gamma[i].T @ W @ Gamma[i]
+            G += Gamma[i].T @ W @ Phi[i]
+        self._H = 0.5 * (H + H.T)
+        self._H_chol = scipy.linalg.cho_factor(self._H)
+        self._G = G
+        L = _cholesky_factor(cert.M_c)
+        self._LPhiN = L @ Phi[N]
+        self._M = L @ Gamma[N]
+        self._MtM = self._M.T @ self._M
+        self._c = cert.theta * cert.lam
+        rows, consts, index = [], [], []
+        for i in range(N):
+            sel = np.zeros((m, nu))
+            sel[:, m * i : m * (i + 1)] = np.eye(m)
+            for GU, PX, j in (
+                (sel, np.zeros((m, n)), i),
+                (Gamma[i + 1][ACCELERATION], Phi[i + 1][ACCELERATION], i + 1),
+                (Gamma[i + 1][FILTER], Phi[i + 1][FILTER], i + 1),
+            ):
+                rows.append(F @ GU)
+                consts.append(F @ PX)
+                index.append(np.full(p, j))
+        self._rowsU = np.vstack(rows)
+        self._rowsX = np.vstack(consts)
+        self._rho_index = np.concatenate(index)
+        self.max_iter, self.rtol = max_iter, rtol
+
+    def _f(self, U: FloatArray, g: FloatArray, y0: FloatArray) -> float:
+        y = y0 + self._M @ U
+        return float(U @ self._H @ U + 2.0 * g @ U + self._c * np.linalg.norm(y) ** 3)
+
+    def solve(self, x0: FloatArray, rho: FloatArray) -> tuple[str, int, tuple[FloatArray, FloatArray] | None]:
+        la = self._linalg
+        g = self._G @ x0
+        y0 = self._LPhiN @ x0
+        U = -la.cho_solve(self._H_chol, g)
+        converged = False
+        it = 0
+        for it in range(1, self.max_iter + 1):
+            y = y0 + self._M @ U
+            ny = float(np.linalg.norm(y))
+            grad = 2.0 * (self._H @ U + g)
+            hess = 2.0 * self._H
+            if ny > 0.0:
+                My = self._M.T @ y
+                grad = grad + 3.0 * self._c * ny * My
+                hess = hess + 3.0 * self._c * (ny * self._MtM + np.outer(My, My) / ny)
+            try:
+                step = la.cho_solve(la.cho_factor(hess), grad)
+            except la.LinAlgError:  # pragma: no cover - hess >= 2H > 0
+                return "screen: Newton failed", it, None
+            decrement = float(grad @ step)
+            if decrement <= self.rtol * max(abs(self._f(U, g, y0)), np.finfo(float).tiny) or not np.any(step):
+                converged = True
+                break
+            t, f0 = 1.0, self._f(U, g, y0)
+            while self._f(U - t * step, g, y0) > f0 - 0.25 * t * decrement and t > 1e-12:
+                t *= 0.5
+            U = U - t * step
+        if not converged:
+            return "screen: Newton did not converge", it, None
+        values = self._rowsU @ U + self._rowsX @ x0
+        limit = rho[self._rho_index]
+        if not np.all(np.abs(values) < limit):
+            return "screen: a constraint is active", it, None
+        x = self._Phi @ x0 + self._Gamma @ U
+        return "Solved (no constraint active: exact unconstrained Newton solve)", it, (x, U.reshape(self.N, INPUT_DIM))
+
+
 class _CvxpyProblem:
     """The MPC as a DPP cvxpy problem with Parameters ``x0`` and ``rho``."""
 
@@ -389,7 +507,7 @@ class _CvxpyProblem:
 
 def _normalise_status(raw: str) -> str:
     key = raw.lower()
-    if key in ("solved", "optimal") or key.startswith(("solved (retry", "optimal (retry")):
+    if key in ("solved", "optimal") or key.startswith(("solved (", "optimal (retry")):
         return _OPTIMAL
     if key in ("almostsolved", "optimal_inaccurate"):
         return "inaccurate"
@@ -420,6 +538,14 @@ class TrackingMPC:
 
     scale_floor : float, optional
         Lower limit of the problem scale :math:`s` (see Notes); default 1.
+    screen : bool, optional
+        Fast path only: first try the exact unconstrained solve of
+        :class:`_UnconstrainedScreen` (Newton on the condensed objective,
+        accepted only when every constraint row holds strictly, in which
+        case it is the constrained optimum); default True.  Most steps of a
+        closed loop after its transient have no active constraint, and this
+        solves them in a fraction of an interior-point solve.
+        ``MPCStep.raw_status`` says which path solved the step.
     retry : bool, optional
         When Clarabel does not end ``Solved`` (``optimal`` through cvxpy), solve the
         same data once more with shorter interior-point steps
@@ -463,6 +589,7 @@ class TrackingMPC:
         solver_settings: Mapping[str, Any] | None = None,
         scale_floor: float = 1.0,
         retry: bool = True,
+        screen: bool = True,
     ) -> None:
         if not isinstance(certificate, Certificate):
             raise InvalidParameterError(
@@ -483,6 +610,7 @@ class TrackingMPC:
             else _CvxpyProblem(certificate, solver_settings, retry=retry)
         )
         self._last_k_max = certificate.rho_k.size - certificate.horizon - 1
+        self._screen = _UnconstrainedScreen(certificate) if (screen and backend == "fast") else None
 
     @property
     def certificate(self) -> Certificate:
@@ -533,8 +661,14 @@ class TrackingMPC:
         rho = self.radii(int(k))
         N = self.horizon
         t0 = time.perf_counter()
-        scale = max(float(np.linalg.norm(x)), self._scale_floor)
-        raw, iters, sol = self._problem.solve(x, rho, scale)
+        sol = None
+        iters = 0
+        if self._screen is not None:
+            raw, iters, sol = self._screen.solve(x, rho)
+        if sol is None:
+            scale = max(float(np.linalg.norm(x)), self._scale_floor)
+            raw, n_ipm, sol = self._problem.solve(x, rho, scale)
+            iters = n_ipm
         solve_s = time.perf_counter() - t0
         status = _normalise_status(raw)
         if status == _OPTIMAL and sol is not None:

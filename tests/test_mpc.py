@@ -59,6 +59,13 @@ def certs(paper):
 
 @pytest.fixture(scope="module")
 def fast(certs):
+    # The interior-point path itself: its screen (tested in its own section
+    # below) would otherwise solve the inactive-constraint states first.
+    return {name: TrackingMPC(c, screen=False) for name, c in certs.items()}
+
+
+@pytest.fixture(scope="module")
+def screened(certs):
     return {name: TrackingMPC(c) for name, c in certs.items()}
 
 
@@ -69,12 +76,12 @@ def cvx(certs):
 
 @pytest.fixture(scope="module")
 def scaled(certs):
-    return {name: TrackingMPC(c, scale_floor=50.0) for name, c in certs.items()}
+    return {name: TrackingMPC(c, scale_floor=50.0, screen=False) for name, c in certs.items()}
 
 
 @pytest.fixture(scope="module")
 def fast_tight(certs):
-    return {name: TrackingMPC(c, solver_settings=TIGHT) for name, c in certs.items()}
+    return {name: TrackingMPC(c, solver_settings=TIGHT, screen=False) for name, c in certs.items()}
 
 
 @pytest.fixture(scope="module")
@@ -605,7 +612,7 @@ def test_cvxpy_solver_exception_is_recorded(cvx, certs, monkeypatch):
 
 def test_fast_solver_exception_is_recorded(certs):
     cert = certs["c-mpc"]
-    mpc = TrackingMPC(cert)
+    mpc = TrackingMPC(cert, screen=False)
 
     class RaisingSolver:
         def update(self, **kwargs):
@@ -720,3 +727,72 @@ def test_fallback_certificate_replacement_changes_the_saturation(certs):
     x = np.full(STATE_DIM, 50.0)
     assert np.max(np.abs(big.saturated_gain(x))) == pytest.approx(3.0 * cert.u_max)
     assert not all(c.holds for c in big.verify())
+
+
+# ================================================================= the unconstrained screen
+def _states_without_active_constraint(cert, n, seed):
+    """Small admissible states: the constraints are far, so none is active at the optimum."""
+    rng = np.random.default_rng(seed)
+    steps = cert.rho_k.size - cert.horizon
+    out = []
+    for _ in range(n):
+        x = np.zeros(STATE_DIM)
+        x[:6] = 0.02 * rng.normal(size=6)
+        out.append((x, int(rng.integers(0, steps))))
+    return out
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_screen_solution_is_the_interior_point_optimum(name, certs, fast, screened):
+    """Where no constraint is active, the screen's Newton solution is the optimum Clarabel finds."""
+    cert = certs[name]
+    for x, k in _states_without_active_constraint(cert, 6, 11):
+        a, b = screened[name].step(x, k), fast[name].step(x, k)
+        assert a.raw_status.startswith("Solved (no constraint active"), a.raw_status
+        assert a.optimal and b.optimal
+        assert a.cost <= b.cost * (1 + 1e-9) + 1e-12  # at least as good as the interior-point solution
+        assert a.cost == pytest.approx(b.cost, rel=1e-7)
+        np.testing.assert_allclose(a.u, b.u, atol=1e-4 * max(1.0, np.linalg.norm(x)))
+
+
+def test_screen_solution_is_stationary(certs, screened):
+    """KKT with zero multipliers: the gradient of J at the screen's U vanishes (central differences)."""
+    cert = certs["c-mpc"]
+    mpc = screened["c-mpc"]
+    x, k = _states_without_active_constraint(cert, 1, 5)[0]
+    s = mpc.step(x, k)
+    U = s.u_pred.ravel()
+
+    def J(Uflat):
+        Us = Uflat.reshape(-1, 3)
+        X = [x]
+        for u in Us:
+            X.append(cert.A_d @ X[-1] + cert.B_d @ u)
+        return J_definition(cert, np.array(X), Us)
+
+    eps = 1e-6 * max(1.0, float(np.max(np.abs(U))))
+    grad = np.array([(J(U + eps * e) - J(U - eps * e)) / (2 * eps) for e in np.eye(U.size)])
+    scale = max(abs(J(U)), 1e-12) / max(float(np.linalg.norm(U)), 1e-12)
+    assert np.max(np.abs(grad)) <= 1e-6 * scale
+
+
+def test_screen_declines_when_a_constraint_is_active(certs, screened, fast, paper):
+    """From rest at the origin the constraints are active: the screen must hand the step to Clarabel.
+
+    Falsification of the screen's acceptance test: its unconstrained minimiser
+    there violates a row, so accepting it would break U'_{i|k}.
+    """
+    cert = certs["c-mpc"]
+    x0 = initial_error_at_rest(paper.reference())
+    raw, _, sol = screened["c-mpc"]._screen.solve(x0, screened["c-mpc"].radii(0))
+    assert sol is None and raw == "screen: a constraint is active"
+    s = screened["c-mpc"].step(x0, 0)
+    assert s.optimal and not s.raw_status.startswith("Solved (no constraint")
+    b = fast["c-mpc"].step(x0, 0)
+    np.testing.assert_allclose(s.u, b.u, atol=1e-9)
+
+
+def test_screen_can_be_switched_off(certs):
+    mpc = TrackingMPC(certs["d-mpc"], screen=False)
+    x, k = _states_without_active_constraint(certs["d-mpc"], 1, 3)[0]
+    assert not mpc.step(x, k).raw_status.startswith("Solved (no constraint")

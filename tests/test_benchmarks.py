@@ -1,0 +1,72 @@
+"""Smoke tests of ``benchmarks/mpc_speed.py`` (the script is loaded from its file path)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "mpc_speed.py"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    spec = importlib.util.spec_from_file_location("mpc_speed_bench", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look the module up while the class is built
+    try:
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        sys.modules.pop(spec.name, None)
+
+
+def test_main_json_smoke(bench, capsys):
+    status = bench.main(["--steps", "5", "--backends", "fast,cvxpy", "--controllers", "d-mpc", "--json"])
+    assert status == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert isinstance(rows, list) and len(rows) == 2
+    assert {r["backend"] for r in rows} == {"fast", "cvxpy"}
+    for r in rows:
+        assert {"controller", "backend", "median_ms", "p95_ms", "steps", "failed"} <= set(r)
+        assert r["controller"] == "d-mpc"
+        assert r["steps"] == 5
+        assert isinstance(r["failed"], int) and 0 <= r["failed"] <= 5
+        assert r["median_ms"] > 0 and r["p95_ms"] >= r["median_ms"]
+    fast = next(r for r in rows if r["backend"] == "fast")
+    # the fast row re-solves the reference run's own states: it agrees with itself exactly
+    assert fast["failed"] == 0 and fast["agree"] == fast["compared"] == 5
+
+
+def test_casadi_formulation_matches_fast_path(bench, paper):
+    pytest.importorskip("casadi")
+    from mpccert.mpc import TrackingMPC, controller_certificate
+
+    cert = controller_certificate(paper, "c-mpc")
+    ref, _ = bench.reference_run(cert, paper, 6, "c-mpc")
+    fast = TrackingMPC(cert)
+    cas = bench.CasadiMPC(cert)
+    for k in (0, 5):
+        x = ref.x[k]
+        expected = fast.step(x, k)
+        assert expected.optimal
+        got = cas.step(x, k, guess="hold")
+        assert got.success, got.status
+        np.testing.assert_allclose(got.u, expected.u, rtol=0, atol=bench.AGREE_TOL)
+        # the same optimal value, to solver accuracy
+        assert bench.cost(cert, got.x_pred, got.u_pred) == pytest.approx(expected.cost, rel=1e-6)
+
+
+def test_casadi_rows_skipped_without_casadi(bench, monkeypatch, capsys):
+    monkeypatch.setattr(bench, "casadi_module", lambda: None)
+    status = bench.main(["--steps", "2", "--backends", "fast,casadi-ipopt", "--controllers", "d-mpc", "--json"])
+    assert status == 0
+    captured = capsys.readouterr()
+    rows = json.loads(captured.out)
+    assert [r["backend"] for r in rows] == ["fast"]
+    assert "casadi is not installed" in captured.err

@@ -14,8 +14,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Sequence
+from typing import Callable, Sequence
 
+from .certificate import Check
 from .errors import MpcCertError
 from .scenario import BUNDLED, Scenario, load_scenario, paper_scenario
 
@@ -100,13 +101,24 @@ def _cmd_polytopes(args: argparse.Namespace) -> int:
     if args.plot is not None:
         shown = {"cube", "octahedron", "dodecahedron", "icosahedron", "sphere-fibonacci-42", "geodesic-2"}
         chosen = [P for P in polytopes if P.name.replace("-best-cube", "") in shown]
-        try:
-            files = write_plots(args.plot, table, chosen)
-        except OSError as exc:
-            raise _UsageError(f"cannot write plots to {args.plot!r}: {exc.strerror or exc}") from exc
-        if not args.json:
-            print(f"wrote {len(files)} plots to {args.plot}")
+        _write_figures(args, lambda: write_plots(args.plot, table, chosen))
     return EXIT_OK
+
+
+def _write_figures(args: argparse.Namespace, write: Callable[[], Sequence[object]]) -> None:
+    """Run a figure writer for ``--plot DIR``; an OSError is bad input (status 2)."""
+    try:
+        files = write()
+    except OSError as exc:
+        raise _UsageError(f"cannot write plots to {args.plot!r}: {exc.strerror or exc}") from exc
+    if not args.json:
+        print(f"wrote {len(files)} figures to {args.plot}")
+
+
+def _print_failed_checks(label: str, checks: Sequence[Check]) -> None:
+    for c in checks:
+        if not c.holds:
+            print(f"  {label}: FAIL {c.name}: {c.value:.6g} {c.relation} {c.bound:.6g} ({c.equation})")
 
 
 def _parse_initial_error(text: str) -> list[float]:
@@ -147,20 +159,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(f"initial error x0 = {np.array2string(x0, precision=3, separator=', ')}")
         print(_simulation_table(results))
         for r in results:
-            failed = [c for c in r.checks() if not c.holds]
-            for c in failed:
-                print(f"  {r.controller}: FAIL {c.name}: {c.value:.6g} {c.relation} {c.bound:.6g} ({c.equation})")
+            _print_failed_checks(r.controller, r.checks())
         if all(c.holds for r in results for c in r.checks()):
             print("All closed-loop checks hold (cost decrease, inter-sample constraints, thrust, convergence, solver).")
     if args.plot:
         from .plots import plot_outer_loop
 
-        try:
-            files = plot_outer_loop(results, args.plot)
-        except OSError as exc:
-            raise _UsageError(f"cannot write plots to {args.plot!r}: {exc.strerror or exc}") from exc
-        if not args.json:
-            print(f"wrote {len(files)} figures to {args.plot}")
+        _write_figures(args, lambda: plot_outer_loop(results, args.plot))
     ok = all(c.holds for r in results for c in r.checks())
     return EXIT_OK if ok else EXIT_CHECK_FAILED
 
@@ -222,16 +227,9 @@ def _cmd_simulate_cascade(args: argparse.Namespace, scenario: Scenario, names: l
         print("att. err.: largest attitude-error angle over the last second [rad]; paper columns: its table "
               "(its initial condition is not stated; ours is in docs/cascade.md).")
         for r, sm in zip(results, summaries):
-            for c in r.checks():
-                if not c.holds:
-                    print(f"  {sm['controller']}: FAIL {c.name}: {c.value:.6g} {c.relation} {c.bound:.6g} ({c.equation})")
+            _print_failed_checks(sm["controller"], r.checks())
     if args.plot:
-        try:
-            files = plot_cascade(results, args.plot)
-        except OSError as exc:
-            raise _UsageError(f"cannot write plots to {args.plot!r}: {exc.strerror or exc}") from exc
-        if not args.json:
-            print(f"wrote {len(files)} figures to {args.plot}")
+        _write_figures(args, lambda: plot_cascade(results, args.plot))
     ok = all(c.holds for r in results for c in r.checks())
     return EXIT_OK if ok else EXIT_CHECK_FAILED
 

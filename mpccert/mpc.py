@@ -256,25 +256,19 @@ class _FastProblem:
             clarabel.SecondOrderConeT(1 + n),
             clarabel.PowerConeT(1.0 / 3.0),
         ]
-        st = _clarabel_settings(settings)
-        self.settings = st
-        self.solver = clarabel.DefaultSolver(self.P, self.q, self.A, self.b, self.cones, st)
-        self._clarabel = clarabel
+        self._user_settings = dict(settings or {})
+        self.settings = _clarabel_settings(self._user_settings)
+        self.solver = clarabel.DefaultSolver(self.P, self.q, self.A, self.b, self.cones, self.settings)
         self._retry_solver: Any = None
         self.retry = retry
 
     def _retry(self) -> Any:
         """A second solver with shorter interior-point steps, built on first use."""
         if self._retry_solver is None:
-            clarabel = self._clarabel
-            st = clarabel.DefaultSettings()
-            for key in dir(self.settings):
-                if not key.startswith("_") and not callable(getattr(self.settings, key)):
-                    try:
-                        setattr(st, key, getattr(self.settings, key))
-                    except (AttributeError, TypeError):  # pragma: no cover - read-only fields
-                        pass
-            st.max_step_fraction = min(self.settings.max_step_fraction, RETRY_MAX_STEP_FRACTION)
+            import clarabel
+
+            fraction = min(self.settings.max_step_fraction, RETRY_MAX_STEP_FRACTION)
+            st = _clarabel_settings({**self._user_settings, "max_step_fraction": fraction})
             self._retry_solver = clarabel.DefaultSolver(self.P, self.q, self.A, self.b, self.cones, st)
         return self._retry_solver
 

@@ -5,6 +5,7 @@
   holds, 1 when a check fails (the report is still printed).
 * ``mpccert polytopes [SCENARIO.toml | --scenario NAME] [--json] [--plot DIR] [--orient]``
   tabulates the polytope trade-off (and u_max for a scenario).
+* ``mpccert simulate``, ``mpccert report``, ``mpccert audit``: see ``docs/cli.md``.
 
 Bad input exits with status 2 and one line on standard error, no traceback.
 """
@@ -294,6 +295,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--audit", action="store_true", help="include the property audit")
     p.add_argument("--examples", type=int, default=100, help="examples per claim for --audit (default 100)")
     p.set_defaults(func=_cmd_report)
+    from . import audit as _audit  # light: hypothesis is imported only when an audit runs
+
+    p = sub.add_parser("audit", help="search for counterexamples to the paper's claims on this design")
+    _add_scenario_args(p)
+    _audit.configure_parser(p)
+    p.set_defaults(func=lambda a: _audit.run_cli(a, _scenario(a)))
     return parser
 
 

@@ -248,7 +248,9 @@ def build_blocks(
         blocks += _cascade_blocks(scenario, out_dir, figures)
     if audit:
         tick("audit")
-        blocks += _audit_blocks(scenario, audit_examples)
+        audit_blocks, audit_ok = _audit_blocks(scenario, audit_examples)
+        blocks += audit_blocks
+        holds = holds and audit_ok
     if progress is not None:
         progress("done", len(steps), len(steps))
     return blocks, figures, holds
@@ -275,16 +277,17 @@ def _cascade_blocks(scenario: Any, out_dir: Path, figures: list[Path]) -> list[B
     ] + [_Figure(p.name, p.stem.replace("_", " ")) for p in figures if p.parent == out_dir and p.name.startswith("cascade")]
 
 
-def _audit_blocks(scenario: Any, examples: int) -> list[Block]:
+def _audit_blocks(scenario: Any, examples: int) -> tuple[list[Block], bool]:
     from . import audit as _audit
 
     results = _audit.audit(scenario, examples=examples)
     rows = tuple((r.claim, str(r.examples), str(r.counterexamples), _fmt(r.worst_margin)) for r in results)
-    return [
+    blocks: list[Block] = [
         _Heading("Property audit"),
         _Para(f"Each claim of the paper tested on this design with hypothesis ({examples} examples per claim)."),
         _Table(("claim", "examples", "counterexamples", "worst margin"), rows, tuple(r.counterexamples > 0 for r in results)),
     ]
+    return blocks, all(r.counterexamples == 0 for r in results)
 
 
 # ------------------------------------------------------------------ render

@@ -132,3 +132,11 @@ def test_simulate_cascade_json_and_initial_error(capsys):
 def test_simulate_bad_initial_error_exits_2(capsys):
     code, _, err = run(capsys, "simulate", "--scenario", "paper", "--initial-error", "1,2,3")
     assert code == 2 and "6 numbers" in err
+
+
+def test_audit_subcommand_json(capsys):
+    code, out, _ = run(capsys, "audit", "--scenario", "paper", "--examples", "5", "--json")
+    assert code == 0
+    rows = json.loads(out)
+    assert rows and all(set(r) == {"claim", "examples", "counterexamples", "worst_margin", "example"} for r in rows)
+    assert all(r["counterexamples"] == 0 for r in rows)

@@ -69,3 +69,10 @@ def test_full_report_renders_in_headless_chromium(paper, tmp_path):
     subprocess.run([CHROMIUM, *flags, "--window-size=1280,2000", f"--screenshot={shot}", rep.html.as_uri()],
                    capture_output=True, timeout=120, check=True)
     assert shot.is_file() and shot.stat().st_size > 20_000
+
+
+def test_report_with_audit_section(paper, tmp_path):
+    rep = write_report(paper, tmp_path, simulate=False, audit=True, audit_examples=5)
+    md = rep.markdown.read_text()
+    assert "## Property audit" in md and "Lemma 4" in md
+    assert rep.holds

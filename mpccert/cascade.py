@@ -43,7 +43,7 @@ from .model import filter_coefficients
 from .mpc import CONTROLLERS, MPCStep, TrackingMPC, controller_certificate
 from .quadrotor import QuadrotorParameters, RigidBodyState, rotation_angle, yaw_rotation
 from .reference import ReferenceTrajectory, _attitude_jet_core
-from .simulate import SimulationResult
+from .simulate import SimulationResult, run_length
 
 __all__ = [
     "AttitudeGains",
@@ -1000,9 +1000,7 @@ def run_cascade(
     turn = as_scalar("max_turn", max_turn, positive=True)
     if isinstance(max_refinement, bool) or not isinstance(max_refinement, (int, np.integer)) or max_refinement < 0:
         raise InvalidParameterError(f"max_refinement must be an integer >= 0; got {max_refinement!r}.")
-    K = mpc.steps if steps is None else as_positive_int("steps", steps)
-    if K > mpc.steps:
-        raise InvalidParameterError(f"steps = {K} exceeds the {mpc.steps} steps the radii cover.")
+    K = run_length(mpc, steps)
     cert = mpc.certificate
     model = cert.model
     h, gamma = model.h, model.gamma

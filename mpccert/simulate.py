@@ -25,9 +25,17 @@ from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
 from .model import filter_coefficients
 from .mpc import TrackingMPC
 
-__all__ = ["SimulationResult", "simulate_outer_loop", "initial_error_at_rest"]
+__all__ = ["SimulationResult", "simulate_outer_loop", "initial_error_at_rest", "run_length"]
 
 FloatArray = npt.NDArray[np.float64]
+
+
+def run_length(mpc: TrackingMPC, steps: int | None) -> int:
+    """The number of MPC steps of a run: ``steps``, or all the radii cover; validated."""
+    K = mpc.steps if steps is None else as_positive_int("steps", steps)
+    if K > mpc.steps:
+        raise InvalidParameterError(f"steps = {K} exceeds the {mpc.steps} steps the radii cover.")
+    return K
 
 
 def initial_error_at_rest(reference: Any, position: Any = (0.0, 0.0, 0.0)) -> FloatArray:
@@ -282,9 +290,7 @@ def simulate_outer_loop(
     S = as_positive_int("samples_per_interval", samples_per_interval)
     if S < 2:
         raise InvalidParameterError(f"samples_per_interval must be >= 2; got {S}.")
-    K = mpc.steps if steps is None else as_positive_int("steps", steps)
-    if K > mpc.steps:
-        raise InvalidParameterError(f"steps = {K} exceeds the {mpc.steps} steps the radii cover.")
+    K = run_length(mpc, steps)
     cert = mpc.certificate
     model = cert.model
     h, gamma = model.h, model.gamma

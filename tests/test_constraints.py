@@ -30,6 +30,7 @@ from mpccert.errors import DimensionError, InvalidParameterError, NonFiniteError
 from mpccert.margin import hgamma_condition
 from mpccert.model import OuterLoopModel
 from mpccert.polytope import Polytope, cube, dodecahedron
+from geometry_helpers import brute_force_vertices
 
 SQRT3 = math.sqrt(3.0)
 PHI = (1.0 + math.sqrt(5.0)) / 2.0
@@ -45,17 +46,6 @@ NAMES = sorted(POLYTOPES)
 
 
 # ------------------------------------------------------------------ helpers
-def brute_force_vertices(rows: np.ndarray) -> np.ndarray:
-    planes = np.vstack([rows, -rows])
-    found: list[np.ndarray] = []
-    for i, j, k in itertools.combinations(range(planes.shape[0]), 3):
-        A = planes[[i, j, k]]
-        if abs(np.linalg.det(A)) < 1e-9:
-            continue
-        v = np.linalg.solve(A, np.ones(3))
-        if np.max(np.abs(rows @ v)) <= 1.0 + 1e-9 and not any(np.allclose(v, w, atol=1e-9) for w in found):
-            found.append(v)
-    return np.array(found)
 
 
 VERTICES = {name: brute_force_vertices(P.rows) for name, P in POLYTOPES.items()}

@@ -32,6 +32,7 @@ from mpccert.polytope import (
     polytope_by_name,
     sphere_polytope,
 )
+from geometry_helpers import directions, same_point_sets, unit
 
 SQRT3 = math.sqrt(3.0)
 PHI_LIT = (1.0 + math.sqrt(5.0)) / 2.0
@@ -65,25 +66,10 @@ def canonical(rows: np.ndarray) -> np.ndarray:
     return out[np.lexsort(np.round(out, 8).T[::-1])]
 
 
-def same_point_sets(a: np.ndarray, b: np.ndarray, atol: float = 1e-9) -> bool:
-    if a.shape != b.shape:
-        return False
-    used = np.zeros(len(b), dtype=bool)
-    for v in a:
-        d = np.max(np.abs(b - v), axis=1)
-        d[used] = np.inf
-        i = int(np.argmin(d))
-        if d[i] > atol:
-            return False
-        used[i] = True
-    return True
 
 
-def unit(theta: float, phi: float) -> np.ndarray:
-    return np.array([math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)])
 
 
-directions = st.tuples(st.floats(0.0, math.pi), st.floats(0.0, 2.0 * math.pi)).map(lambda a: unit(*a))
 rotations = st.tuples(*[st.floats(-4.0, 4.0)] * 3).map(lambda v: Rotation.from_rotvec(v).as_matrix())
 sphere_polytopes = st.one_of(
     st.integers(3, 60).map(lambda m: sphere_polytope(2 * m, method="fibonacci")),

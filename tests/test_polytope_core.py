@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from mpccert.errors import DimensionError, InvalidParameterError, NonFiniteError
 from mpccert.polytope import PHI, Polytope, cube, dodecahedron, polytope_by_name
+from geometry_helpers import brute_force_vertices, directions, same_point_sets, unit
 
 SQRT3 = math.sqrt(3.0)
 PHI_LIT = (1.0 + math.sqrt(5.0)) / 2.0
@@ -27,18 +28,6 @@ POLYTOPES = {"dodecahedron": dodecahedron, "cube": cube}
 
 
 # --------------------------------------------------------------------- helpers
-def brute_force_vertices(rows: np.ndarray) -> np.ndarray:
-    """Vertices of {u : |rows u| <= 1}: intersections of 3 facet planes that are feasible."""
-    planes = np.vstack([rows, -rows])
-    found: list[np.ndarray] = []
-    for i, j, k in itertools.combinations(range(planes.shape[0]), 3):
-        A = planes[[i, j, k]]
-        if abs(np.linalg.det(A)) < 1e-9:
-            continue
-        v = np.linalg.solve(A, np.ones(3))
-        if np.max(np.abs(rows @ v)) <= 1.0 + 1e-9 and not any(np.allclose(v, w, atol=1e-9) for w in found):
-            found.append(v)
-    return np.array(found)
 
 
 def cyclic(v: tuple[float, float, float]) -> list[tuple[float, float, float]]:
@@ -58,25 +47,10 @@ def dodecahedron_vertices(orientation: str) -> np.ndarray:
     return np.array(pts) / SQRT3
 
 
-def same_point_sets(a: np.ndarray, b: np.ndarray, atol: float = 1e-9) -> bool:
-    if a.shape != b.shape:
-        return False
-    used = np.zeros(len(b), dtype=bool)
-    for v in a:
-        d = np.max(np.abs(b - v), axis=1)
-        d[used] = np.inf
-        i = int(np.argmin(d))
-        if d[i] > atol:
-            return False
-        used[i] = True
-    return True
 
 
-def unit(theta: float, phi: float) -> np.ndarray:
-    return np.array([math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)])
 
 
-directions = st.tuples(st.floats(0.0, math.pi), st.floats(0.0, 2.0 * math.pi)).map(lambda a: unit(*a))
 
 
 # ------------------------------------------------------------------- the rows

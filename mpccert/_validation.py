@@ -111,3 +111,33 @@ def as_positive_int(name: str, value: Any) -> int:
     if value < 1:
         raise InvalidParameterError(f"{name} must be a positive integer; got {value}.")
     return int(value)
+
+def as_drag(value: Any) -> FloatArray:
+    """The drag diagonal ``(d_x, d_y, d_z) > 0`` [1/s] from a length-3 vector or a 3x3 diagonal matrix; read-only."""
+    if isinstance(value, str):
+        raise InvalidParameterError(f"drag must be 3 real numbers; got the string {value!r}.")
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(
+            f"drag must be a length-3 vector or a (3, 3) diagonal matrix of real numbers; got {value!r} ({exc})."
+        ) from exc
+    if arr.shape not in ((3,), (3, 3)):
+        raise DimensionError(f"drag: expected shape (3,) or (3, 3) but found {arr.shape}.")
+    if not np.all(np.isfinite(arr)):
+        where = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        label = f"drag[{where[0]}]" if arr.ndim == 1 else f"drag[{where[0]}, {where[1]}]"
+        raise NonFiniteError(f"drag must be finite; {label} = {arr[where]}. Replace NaN/inf by a real value.")
+    if arr.ndim == 2:
+        off = np.argwhere(arr - np.diag(np.diag(arr)) != 0.0)
+        if off.size:
+            i, j = (int(v) for v in off[0])
+            raise InvalidParameterError(
+                f"drag must be diagonal (D = diag(d_x, d_y, d_z)); drag[{i}, {j}] = {arr[i, j]!r}. "
+                "Pass the diagonal only."
+            )
+        arr = np.diag(arr).copy()
+    fix = "Drag coefficients are mass-normalised rates in 1/s (the paper assumes d_x, d_y, d_z > 0)."
+    out = np.array([as_scalar(f"drag[{i}]", arr[i], positive=True, fix=fix) for i in range(3)])
+    out.setflags(write=False)
+    return out

@@ -36,7 +36,7 @@ import numpy.typing as npt
 import scipy.linalg
 import scipy.special
 
-from ._validation import as_float_array, as_scalar
+from ._validation import as_drag, as_float_array, as_scalar
 from .errors import DimensionError, InvalidParameterError
 from .layout import INPUT_DIM, STATE_DIM
 
@@ -124,28 +124,9 @@ class OuterLoopModel:
     beta: float = field(init=False)
 
     def __post_init__(self) -> None:
-        drag = as_float_array("drag", self.drag)
-        if drag.shape == (3, 3):
-            off = drag - np.diag(np.diag(drag))
-            if np.any(off != 0.0):
-                raise InvalidParameterError(
-                    "drag must be diagonal (D = diag(d_x, d_y, d_z)); it has nonzero "
-                    f"off-diagonal entries, max |off| = {np.max(np.abs(off)):.3g}."
-                )
-            drag = np.diag(drag).copy()
-        if drag.shape != (3,):
-            raise DimensionError(
-                f"drag: expected shape (3,) or (3, 3) but found {drag.shape}."
-            )
-        for i, d in enumerate(drag):
-            if not d > 0:
-                raise InvalidParameterError(
-                    f"drag[{i}] must be > 0 (mass-normalised drag, 1/s); got {d}. "
-                    "The paper assumes d_x, d_y, d_z > 0."
-                )
+        drag = as_drag(self.drag)
         gamma = as_scalar("gamma", self.gamma, positive=True, fix="gamma is the filter time constant in seconds.")
         h = as_scalar("h", self.h, positive=True, fix="h is the sampling period in seconds.")
-        drag.setflags(write=False)
 
         n, m = STATE_DIM, INPUT_DIM
         eye = np.eye(3)

@@ -408,10 +408,11 @@ class _UnconstrainedScreen:
             except la.LinAlgError:  # pragma: no cover - hess >= 2H > 0
                 return "screen: Newton failed", it, None
             decrement = float(grad @ step)
-            if decrement <= self.rtol * max(abs(self._f(U, g, y0)), np.finfo(float).tiny) or not np.any(step):
+            f0 = self._f(U, g, y0)
+            if decrement <= self.rtol * max(abs(f0), np.finfo(float).tiny) or not np.any(step):
                 converged = True
                 break
-            t, f0 = 1.0, self._f(U, g, y0)
+            t = 1.0
             while self._f(U - t * step, g, y0) > f0 - 0.25 * t * decrement and t > 1e-12:
                 t *= 0.5
             U = U - t * step

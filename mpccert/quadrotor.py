@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ._validation import as_float_array, as_scalar, as_square_psd
+from ._validation import as_drag, as_float_array, as_scalar, as_square_psd
 from .errors import DimensionError, InvalidParameterError
 
 __all__ = [
@@ -242,22 +242,7 @@ class QuadrotorParameters:
         set_ = object.__setattr__
         g = as_scalar("g", self.g, positive=True, fix="g is the gravitational acceleration in m/s^2.")
         J = as_square_psd("J", self.J, 3)
-        drag = as_float_array("drag", self.drag)
-        if drag.shape == (3, 3):
-            off = drag - np.diag(np.diag(drag))
-            if np.any(off != 0.0):
-                raise InvalidParameterError(
-                    "drag must be diagonal (D = diag(d_x, d_y, d_z)); it has non-zero off-diagonal "
-                    f"entries, max |off| = {np.max(np.abs(off)):.3g}."
-                )
-            drag = np.diag(drag).copy()
-        if drag.shape != (3,):
-            raise DimensionError(f"drag: expected shape (3,) or (3, 3) but found {drag.shape}.")
-        for i, d in enumerate(drag):
-            if not d > 0:
-                raise InvalidParameterError(
-                    f"drag[{i}] must be > 0 (mass-normalised drag, 1/s); got {d}."
-                )
+        drag = as_drag(self.drag)
         tau_g = as_float_array("tau_g", self.tau_g, (3,))
         A = _matrix3("A", self.A)
         C = _matrix3("C", self.C)

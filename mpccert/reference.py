@@ -45,7 +45,7 @@ import sympy
 from sympy.core.function import AppliedUndef
 from sympy.parsing.sympy_parser import parse_expr, standard_transformations
 
-from ._validation import as_float_array, as_scalar
+from ._validation import as_drag, as_float_array, as_scalar
 from .errors import DimensionError, ExpressionError, InvalidParameterError
 from .quadrotor import skew, vee
 
@@ -136,35 +136,6 @@ def _parse(name: str, value: Any) -> sympy.Expr:
     return expr
 
 
-def _parse_drag(value: Any) -> FloatArray:
-    """The drag diagonal ``(d_x, d_y, d_z)`` from a length-3 vector or a 3x3 diagonal matrix."""
-    if isinstance(value, str):
-        raise InvalidParameterError(f"drag must be 3 real numbers; got the string {value!r}.")
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(
-            f"drag must be a length-3 vector or a (3, 3) diagonal matrix of real numbers; "
-            f"got {value!r} ({exc})."
-        ) from exc
-    if arr.shape == (3, 3):
-        for i in range(3):
-            for j in range(3):
-                if i != j and arr[i, j] != 0:
-                    raise InvalidParameterError(
-                        f"drag must be diagonal; drag[{i}, {j}] = {arr[i, j]!r}. The model "
-                        f"uses D = diag(d_x, d_y, d_z): pass the diagonal only."
-                    )
-        arr = np.diag(arr).copy()
-    elif arr.shape != (3,):
-        raise DimensionError(
-            f"drag: expected a length-3 vector (d_x, d_y, d_z) or a (3, 3) diagonal matrix "
-            f"but found shape {arr.shape}."
-        )
-    fix = "Drag coefficients are mass-normalised rates in 1/s and must be positive."
-    out = np.array([as_scalar(f"drag[{i}]", arr[i], positive=True, fix=fix) for i in range(3)])
-    out.flags.writeable = False
-    return out
 
 
 def _as_times(t: Any) -> FloatArray:
@@ -525,7 +496,7 @@ class FlatReference:
         g_value = as_scalar(
             "g", g, positive=True, fix="g is the gravitational acceleration in m/s^2, e.g. 9.81."
         )
-        drag_value = _parse_drag(drag)
+        drag_value = as_drag(drag)
 
         if isinstance(position, (str, sympy.Expr)):
             raise DimensionError(

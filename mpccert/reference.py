@@ -29,8 +29,8 @@ is evaluated on truncated Taylor jets of the thrust vector
 ``f̄ = g z_G − D v̄ − ā`` (which needs p̄ up to the 4th derivative) and of ψ̄
 (up to the 2nd), see :func:`heading_attitude_jet`; no finite differences.
 
-Expressions are parsed with :func:`sympy.parsing.sympy_parser.parse_expr`,
-which evaluates its input with :func:`eval`: do not feed it untrusted text.
+Expression strings are parsed by :mod:`mpccert.expressions`, a whitelist
+over Python's syntax tree: they are data and are never executed.
 """
 
 from __future__ import annotations
@@ -42,11 +42,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 import sympy
-from sympy.core.function import AppliedUndef
-from sympy.parsing.sympy_parser import parse_expr, standard_transformations
 
 from ._validation import as_drag, as_float_array, as_scalar
 from .errors import DimensionError, ExpressionError, InvalidParameterError
+from .expressions import TIME, check_expression, derivatives, parse_expression
 from .quadrotor import skew, vee
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -57,7 +56,7 @@ __all__ = ["FlatReference", "AttitudeJet", "ReferenceTrajectory", "heading_attit
 FloatArray = npt.NDArray[np.float64]
 
 #: The time symbol used in every reference expression.
-_T = sympy.Symbol("t", real=True)
+_T = TIME
 
 #: Highest derivative order of the position that is computed.
 _MAX_POSITION_ORDER = 4
@@ -78,64 +77,54 @@ _Compiled = Callable[[FloatArray], Any]
 
 
 def _parse(name: str, value: Any) -> sympy.Expr:
-    """Turn a string, a sympy expression or a real number into a sympy expression in ``t``."""
+    """Turn a string, a sympy expression or a real number into a sympy expression in ``t``.
+
+    Strings go through the safe parser :func:`mpccert.expressions.parse_expression`
+    (never evaluated); sympy expressions through the same whitelist,
+    :func:`mpccert.expressions.check_expression`.
+    """
     if isinstance(value, str):
-        text = value
-        try:
-            expr = parse_expr(
-                text, local_dict={"t": _T}, transformations=standard_transformations
-            )
-        except Exception as exc:  # parse_expr raises many types (SyntaxError, TokenError, TypeError...)
-            hint = " Write powers as '**', not '^'." if "^" in text else ""
-            hint += " Multiplication must be explicit ('2*t', not '2t')."
-            raise ExpressionError(
-                f"{name}: cannot parse {text!r}: {type(exc).__name__}: {exc}.{hint}"
-            ) from exc
-    elif isinstance(value, bool):
+        expr = parse_expression(value, name=name)
+    elif isinstance(value, (bool, np.bool_)):
         raise ExpressionError(
             f"{name} must be a string or a sympy expression in t; got the boolean {value!r}."
         )
     elif isinstance(value, (int, float, np.integer, np.floating)):
-        expr = sympy.sympify(float(value) if isinstance(value, (float, np.floating)) else int(value))
+        number = float(value) if isinstance(value, (float, np.floating)) else int(value)
+        if isinstance(number, float) and not np.isfinite(number):
+            raise ExpressionError(f"{name}: {number} is not finite. Give a finite number.")
+        expr = check_expression(
+            sympy.Float(number) if isinstance(number, float) else sympy.Integer(number), name=name, source=value
+        )
     elif isinstance(value, sympy.Basic):
-        expr = value
+        expr = check_expression(value, name=name)
     else:
+        text = repr(value)
+        text = text if len(text) <= 80 else text[:77] + "..."
         raise ExpressionError(
-            f"{name} must be a string or a sympy expression in t; got {value!r} "
+            f"{name} must be a string or a sympy expression in t; got {text} "
             f"of type {type(value).__name__}."
         )
 
-    if not isinstance(expr, sympy.Expr):
-        raise ExpressionError(
-            f"{name}: {expr!s} (from {value!r}) is a {type(expr).__name__}, not a "
-            f"real-valued expression in t."
-        )
     # Any symbol spelled "t" is the time, whatever its assumptions.
     renames = {s: _T for s in expr.free_symbols if isinstance(s, sympy.Symbol) and s.name == "t"}
     if renames:
-        expr = expr.xreplace(renames)
+        expr = check_expression(expr.xreplace(renames), name=name, source=value)
     unknown = sorted((s for s in expr.free_symbols if s != _T), key=str)
     if unknown:
         names = ", ".join(str(s) for s in unknown)
+        shown = str(expr) if len(str(expr)) <= 80 else str(expr)[:77] + "..."
         raise ExpressionError(
-            f"{name}: {expr!s} contains the unknown symbol(s) {names}; the only free "
+            f"{name}: {shown} contains the unknown symbol(s) {names}; the only free "
             f"symbol allowed is t. Replace {names} by numerical values."
-        )
-    undefined = sorted(expr.atoms(AppliedUndef), key=str)
-    if undefined:
-        names = ", ".join(str(f) for f in undefined)
-        raise ExpressionError(
-            f"{name}: {expr!s} calls the undefined function(s) {names}. Use sympy's "
-            f"elementary functions (sin, cos, exp, log, sqrt, ...) or a closed form."
-        )
-    if expr.has(sympy.zoo, sympy.oo, -sympy.oo, sympy.nan):
-        raise ExpressionError(
-            f"{name}: {expr!s} (from {value!r}) is not finite. Remove the division by "
-            f"zero or the infinity."
         )
     return expr
 
 
+def _short(expr: Any, limit: int = 80) -> str:
+    """``str(expr)`` cut to ``limit`` characters with an ellipsis (messages never echo a huge expression)."""
+    text = str(expr)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _as_times(t: Any) -> FloatArray:
@@ -523,12 +512,10 @@ class FlatReference:
         p0 = tuple(_parse(f"position[{i}]", c) for i, c in enumerate(components))
         psi0 = _parse("yaw", yaw)
 
-        p_exprs: list[tuple[sympy.Expr, ...]] = [p0]
-        for _ in range(_MAX_POSITION_ORDER):
-            p_exprs.append(tuple(sympy.diff(e, _T) for e in p_exprs[-1]))
-        yaw_exprs: list[sympy.Expr] = [psi0]
-        for _ in range(_MAX_YAW_ORDER):
-            yaw_exprs.append(sympy.diff(yaw_exprs[-1], _T))
+        p_columns = [derivatives(e, _MAX_POSITION_ORDER, name=f"position[{i}]") for i, e in enumerate(p0)]
+        p_exprs: list[tuple[sympy.Expr, ...]] = [tuple(col[k] for col in p_columns)
+                                                 for k in range(_MAX_POSITION_ORDER + 1)]
+        yaw_exprs: list[sympy.Expr] = derivatives(psi0, _MAX_YAW_ORDER, name="yaw")
 
         g_sym = sympy.Float(g_value)
         d_sym = [sympy.Float(float(d)) for d in drag_value]
@@ -687,7 +674,7 @@ class FlatReference:
                 values = func(times)
             except Exception as exc:
                 raise ExpressionError(
-                    f"cannot evaluate the {quantity} {[str(e) for e in exprs]}: "
+                    f"cannot evaluate the {quantity} {[_short(e) for e in exprs]}: "
                     f"{type(exc).__name__}: {exc}"
                 ) from exc
             for j, val in enumerate(values):
@@ -700,7 +687,7 @@ class FlatReference:
                         i = int(np.argmax(bad_imag))
                         raise ExpressionError(
                             f"the {quantity} is complex at t = {float(times[i])!r}: "
-                            f"{labels[j]} = {complex(arr[i])!r} (expression {exprs[j]!s}). "
+                            f"{labels[j]} = {complex(arr[i])!r} (expression {_short(exprs[j])}). "
                             f"The reference must be real-valued."
                         )
                     arr = arr.real
@@ -710,7 +697,7 @@ class FlatReference:
             i, j = (int(x) for x in np.argwhere(~finite)[0])
             raise ExpressionError(
                 f"the {quantity} is not finite at t = {float(times[i])!r}: {labels[j]} = "
-                f"{out[i, j]!r} (expression {exprs[j]!s}). Restrict t to the domain of the "
+                f"{out[i, j]!r} (expression {_short(exprs[j])}). Restrict t to the domain of the "
                 f"expression or change the expression."
             )
         return out

@@ -254,7 +254,7 @@ def test_unparseable_string():
         FlatReference(["sin(t", "0", "0"], drag=DRAG)
     with pytest.raises(ExpressionError, match=r"yaw.*\*\*"):
         FlatReference(["0", "0", "0"], "t^2", drag=DRAG)
-    with pytest.raises(ExpressionError, match=r"position\[2\].*not a real-valued"):
+    with pytest.raises(ExpressionError, match=r"position\[2\].*comparison is not allowed.*column 1.*'t > 0'"):
         FlatReference(["0", "0", "t > 0"], drag=DRAG)
     with pytest.raises(ExpressionError, match=r"position\[0\].*undefined function"):
         FlatReference(["f(t)", "0", "0"], drag=DRAG)
@@ -324,9 +324,9 @@ def test_non_finite_evaluation():
         ref2.yaw([0.5, -0.5])
     with pytest.raises(ExpressionError, match=r"yaw rate.*t = 0\.0"):
         ref2.yaw_rate(0.0)
-    ref3 = FlatReference(["0", "sqrt(-1)*t", "0"], drag=DRAG)
-    with pytest.raises(ExpressionError, match=r"complex.*t = 2\.0"):
-        ref3.position(2.0)
+    # a complex constant is rejected when the reference is built, at its position
+    with pytest.raises(ExpressionError, match=r"position\[1\]: the value is complex at column 1: 'sqrt\(-1\)'"):
+        FlatReference(["0", "sqrt(-1)*t", "0"], drag=DRAG)
 
 
 def test_free_fall():

@@ -7,23 +7,34 @@
   tabulates the polytope trade-off (and u_max for a scenario).
 * ``mpccert simulate``, ``mpccert report``, ``mpccert audit``: see ``docs/cli.md``.
 
-Bad input exits with status 2 and one line on standard error, no traceback.
+Exit statuses (one meaning each): 0 every check holds; 1 a check fails (the
+report is still printed); 2 bad input (exactly one line ``mpccert: error: ...``
+on standard error and nothing on standard output); 3 an internal or solver
+failure (one line, ending "rerun with --debug for the traceback").
+``--debug`` prints the traceback too; ``--version`` prints the version.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import sys
-from typing import Callable, Sequence
+import traceback
+import warnings
+from typing import Any, Callable, Sequence
 
 from .certificate import Check
-from .errors import MpcCertError
+from .errors import MpcCertError, SolverError
 from .scenario import BUNDLED, Scenario, load_scenario, paper_scenario
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_CHECK_FAILED", "EXIT_BAD_INPUT", "EXIT_INTERNAL_ERROR"]
 
-EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL_ERROR = 0, 1, 2, 3
+_MAX_MESSAGE = 600
+#: Cap of ``report --examples`` (hypothesis cases per claim of the audit section).
+MAX_REPORT_EXAMPLES = 5000
 
 
 class _Parser(argparse.ArgumentParser):
@@ -31,6 +42,17 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_BAD_INPUT, f"mpccert: error: {message}\n")
+
+
+def _examples(text: str) -> int:
+    """``--examples``: an integer in [1, MAX_REPORT_EXAMPLES], checked before any work."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text[:80]!r}") from None
+    if not 1 <= n <= MAX_REPORT_EXAMPLES:
+        raise argparse.ArgumentTypeError(f"must be between 1 and {MAX_REPORT_EXAMPLES}; got {n}")
+    return n
 
 
 def _add_scenario_args(p: argparse.ArgumentParser) -> None:
@@ -247,6 +269,8 @@ def _terminal_progress(label: str, done: int, total: int) -> None:
 def _cmd_report(args: argparse.Namespace) -> int:
     from .report import write_report
 
+    if not args.out.strip():
+        raise _UsageError("--out must name a directory; got ''. Give e.g. --out report.")
     scenario = _scenario(args)
     progress = _terminal_progress if sys.stderr.isatty() else None
     try:
@@ -261,7 +285,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``mpccert`` (exposed for the documentation)."""
+    from . import __version__
+
     parser = _Parser(prog="mpccert", description="Stability certificates for the cascade MPC of quadcopters.")
+    parser.add_argument("--version", action="version", version=f"mpccert {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="on an error, print the Python traceback as well as the one-line message")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("certify", help="compute and check the stability certificate of a scenario")
     _add_scenario_args(p)
@@ -293,7 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default="report", help="output directory (default ./report)")
     p.add_argument("--cascade", action="store_true", help="include the nonlinear cascade simulation")
     p.add_argument("--audit", action="store_true", help="include the property audit")
-    p.add_argument("--examples", type=int, default=100, help="examples per claim for --audit (default 100)")
+    p.add_argument("--examples", type=_examples, default=100,
+                   help=f"examples per claim for --audit (default 100, at most {MAX_REPORT_EXAMPLES})")
     p.set_defaults(func=_cmd_report)
     from . import audit as _audit  # light: hypothesis is imported only when an audit runs
 
@@ -304,23 +334,85 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def _one_line(text: str) -> str:
+    """A message on one line, at most about ``_MAX_MESSAGE`` characters."""
+    line = " ".join(str(text).split())
+    return line if len(line) <= _MAX_MESSAGE else line[: _MAX_MESSAGE - 3] + "..."
+
+
+def _report_warnings(caught: Sequence[warnings.WarningMessage]) -> None:
+    """Print the warnings of a run that completed, once each, one line each."""
+    seen: set[str] = set()
+    quiet = (DeprecationWarning, PendingDeprecationWarning, FutureWarning, ImportWarning, ResourceWarning)
+    for w in caught:
+        if issubclass(w.category, quiet):
+            continue
+        text = _one_line(f"{w.category.__name__}: {w.message}")
+        if text not in seen:
+            seen.add(text)
+            print(f"mpccert: warning: {text}", file=sys.stderr)
+
+
+def _run_command(args: argparse.Namespace) -> int:
+    """Run a subcommand: the one place where exceptions become exit statuses.
+
+    Standard output is held back until the command returns, so that bad input
+    (status 2) or a failure (status 3) prints nothing but the one error line;
+    warnings are recorded and printed only for a run that completed.
+    """
+    debug = bool(getattr(args, "debug", False))
+    buffer = io.StringIO()
+    code: int
+    message: str | None = None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            with contextlib.redirect_stdout(buffer):
+                code = int(args.func(args))
+        except _UsageError as exc:
+            code, message = EXIT_BAD_INPUT, f"mpccert: error: {_one_line(str(exc))}"
+        except SolverError as exc:
+            code = EXIT_INTERNAL_ERROR
+            message = f"mpccert: error: solver failure: {_one_line(str(exc))} (rerun with --debug for the traceback)"
+        except MpcCertError as exc:
+            code, message = EXIT_BAD_INPUT, f"mpccert: error: {_one_line(str(exc))}"
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except BaseException as exc:  # noqa: BLE001 - every other failure is an internal error, status 3
+            code = EXIT_INTERNAL_ERROR
+            message = (f"mpccert: error: internal error: {_one_line(f'{type(exc).__name__}: {exc}')} "
+                       "(rerun with --debug for the traceback)")
+        if message is not None and debug:
+            traceback.print_exc(file=sys.stderr)
+    if message is not None:
+        print(message, file=sys.stderr)
+        return code
+    _flush(buffer.getvalue())
+    _report_warnings(caught)
+    return code
+
+
+def _flush(text: str) -> None:
     try:
-        return int(args.func(args))
-    except _UsageError as exc:
-        print(f"mpccert: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except MpcCertError as exc:
-        print(f"mpccert: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        sys.stdout.write(text)
+        sys.stdout.flush()
     except BrokenPipeError:  # e.g. `mpccert polytopes | head`
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status.
+
+    0: every check holds; 1: a check fails; 2: bad input (one line on standard
+    error); 3: an internal or solver failure (one line; ``--debug`` adds the
+    traceback).  ``--help``, ``--version`` and argument errors exit through
+    :class:`SystemExit` as with any argparse program (status 0, 0 and 2).
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    return _run_command(args)
 
 
 if __name__ == "__main__":  # pragma: no cover

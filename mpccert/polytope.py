@@ -508,6 +508,17 @@ def _geodesic_points(frequency: int) -> FloatArray:
     return _symmetrised(pts, DEFAULT_MERGE_TOL)
 
 
+MAX_FACETS = 500
+"""Cap on the facets of a generated sphere polytope (:func:`sphere_polytope`): a larger one
+costs minutes (its hull, and ``facets/2`` rows per prediction step in every MPC solve)
+for a gain in volume of well under 1 %.  ``sphere-fibonacci-<n>`` has ``2n - 4`` facets
+(so ``n <= 252``), ``geodesic-<f>`` has ``20 f^2`` (so ``f <= 5``)."""
+MAX_FIBONACCI_VERTICES = (MAX_FACETS + 4) // 2
+"""Largest ``n`` of ``sphere-fibonacci-<n>`` (``2n - 4 <= MAX_FACETS``)."""
+MAX_GEODESIC_FREQUENCY = math.isqrt(MAX_FACETS // 20)
+"""Largest ``f`` of ``geodesic-<f>`` (``20 f^2 <= MAX_FACETS``)."""
+
+
 def sphere_polytope(n_vertices: int, *, method: Literal["fibonacci", "geodesic"] = "fibonacci") -> Polytope:
     r"""A centrally symmetric polytope with ``n_vertices`` vertices on the unit sphere.
 
@@ -539,7 +550,9 @@ def sphere_polytope(n_vertices: int, *, method: Literal["fibonacci", "geodesic"]
     ------
     InvalidParameterError
         For an odd or too small ``n_vertices``, a geodesic count that is not
-        :math:`10f^2+2`, or an unknown ``method``.
+        :math:`10f^2+2`, more than :data:`MAX_FACETS` facets
+        (``n_vertices`` above :data:`MAX_FIBONACCI_VERTICES`, or a frequency
+        above :data:`MAX_GEODESIC_FREQUENCY`), or an unknown ``method``.
 
     Examples
     --------
@@ -551,6 +564,12 @@ def sphere_polytope(n_vertices: int, *, method: Literal["fibonacci", "geodesic"]
     """
     n = as_positive_int("n_vertices", n_vertices)
     if method == "fibonacci":
+        if n > MAX_FIBONACCI_VERTICES:
+            raise InvalidParameterError(
+                f"n_vertices = {_short_int(n)} is too large for method='fibonacci': it would have {_short_int(2 * n - 4)} "
+                f"facets, the cap is {MAX_FACETS} (n_vertices <= {MAX_FIBONACCI_VERTICES}). "
+                f"Use at most {MAX_FIBONACCI_VERTICES} (e.g. 42 or 92)."
+            )
         if n < 6 or n % 2:
             raise InvalidParameterError(
                 f"n_vertices must be even and >= 6 for method='fibonacci' (the points come in antipodal "
@@ -558,12 +577,21 @@ def sphere_polytope(n_vertices: int, *, method: Literal["fibonacci", "geodesic"]
             )
         return Polytope.from_vertices(f"sphere-fibonacci-{n}", _fibonacci_points(n))
     if method == "geodesic":
+        if n > 10 * MAX_GEODESIC_FREQUENCY**2 + 2:
+            raise InvalidParameterError(
+                f"n_vertices = {_short_int(n)} is too large for method='geodesic': the cap is {MAX_FACETS} facets, "
+                f"i.e. frequency f <= {MAX_GEODESIC_FREQUENCY} ({10 * MAX_GEODESIC_FREQUENCY**2 + 2} vertices). "
+                f"Use at most {10 * MAX_GEODESIC_FREQUENCY**2 + 2} vertices."
+            )
         f = round(math.sqrt(max(n - 2, 0) / 10.0))
         if f < 1 or 10 * f * f + 2 != n:
             lo = max(1, math.floor(math.sqrt(max(n - 2, 0) / 10.0)))
+            nearest = f"{10 * lo * lo + 2} (f = {lo})"
+            if lo + 1 <= MAX_GEODESIC_FREQUENCY:
+                nearest += f" or {10 * (lo + 1) ** 2 + 2} (f = {lo + 1})"
             raise InvalidParameterError(
                 f"n_vertices must be 10 f^2 + 2 (f = 1, 2, ...) for method='geodesic'; got {n}. "
-                f"Nearest: {10 * lo * lo + 2} (f = {lo}) or {10 * (lo + 1) ** 2 + 2} (f = {lo + 1})."
+                f"Nearest: {nearest}."
             )
         return Polytope.from_vertices(f"geodesic-{f}", _geodesic_points(f))
     raise InvalidParameterError(f"method must be 'fibonacci' or 'geodesic'; got {method!r}.")
@@ -582,9 +610,15 @@ GENERATORS: dict[str, Callable[[], Polytope]] = {
 """
 
 _FAMILIES = {
-    re.compile(r"sphere-fibonacci-(\d+)"): lambda k: sphere_polytope(k, method="fibonacci"),
-    re.compile(r"geodesic-(\d+)"): lambda k: sphere_polytope(10 * k * k + 2, method="geodesic"),
+    re.compile(r"sphere-fibonacci-([0-9]+)"): (lambda k: sphere_polytope(k, method="fibonacci"), MAX_FIBONACCI_VERTICES),
+    re.compile(r"geodesic-([0-9]+)"): (lambda k: sphere_polytope(10 * k * k + 2, method="geodesic"), MAX_GEODESIC_FREQUENCY),
 }
+
+
+def _short_int(k: int) -> str:
+    """An integer for a message: in full up to 20 digits, else its digit count."""
+    text = str(k) if k.bit_length() < 64 else ""
+    return text if text and len(text) <= 20 else f"<a {len(str(k)) if k.bit_length() < 10000 else 'huge'}-digit number>"
 
 
 def polytope_by_name(name: str) -> Polytope:
@@ -594,21 +628,39 @@ def polytope_by_name(name: str) -> Polytope:
     ----------
     name : str
         A key of :data:`GENERATORS`, ``"sphere-fibonacci-<n>"`` (even
-        ``n >= 6`` vertices) or ``"geodesic-<f>"`` (frequency ``f >= 1``,
-        :math:`10f^2+2` vertices).
+        ``6 <= n <= MAX_FIBONACCI_VERTICES`` vertices) or ``"geodesic-<f>"``
+        (frequency ``1 <= f <= MAX_GEODESIC_FREQUENCY``, :math:`10f^2+2`
+        vertices); at most :data:`MAX_FACETS` facets.
+
+    Raises
+    ------
+    InvalidParameterError
+        For an unknown name or a family member above the cap (the message
+        gives the largest accepted one).
     """
+    if not isinstance(name, str):
+        raise InvalidParameterError(f"polytope must be a name (a string); got {type(name).__name__}.")
     if name in GENERATORS:
         return GENERATORS[name]()
-    for pattern, build in _FAMILIES.items():
-        match = pattern.fullmatch(str(name))
+    for pattern, (build, largest) in _FAMILIES.items():
+        match = pattern.fullmatch(name)
         if match:
-            k = int(match.group(1))
+            digits = match.group(1)
+            if len(digits) > 9 or int(digits) > largest:
+                shown = digits if len(digits) <= 20 else f"<a {len(digits)}-digit number>"
+                family = name[: len(name) - len(digits)]
+                raise InvalidParameterError(
+                    f"polytope {family}{shown} is above the cap of {MAX_FACETS} facets; the largest accepted is "
+                    f"'{family}{largest}'. Use that or a smaller one."
+                )
+            k = int(digits)
             if k < 1:
                 break
             return build(k)
+    shown = name if len(name) <= 80 else name[:77] + "..."
     raise InvalidParameterError(
-        f"polytope must be one of {sorted(GENERATORS)}, 'sphere-fibonacci-<n>' (n even, >= 6) "
-        f"or 'geodesic-<f>' (f >= 1); got {name!r}."
+        f"polytope must be one of {sorted(GENERATORS)}, 'sphere-fibonacci-<n>' (n even, 6 <= n <= "
+        f"{MAX_FIBONACCI_VERTICES}) or 'geodesic-<f>' (1 <= f <= {MAX_GEODESIC_FREQUENCY}); got {shown!r}."
     )
 
 

@@ -18,6 +18,7 @@ import sys
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
+from os import PathLike
 from pathlib import Path
 from typing import Any, Callable
 
@@ -93,6 +94,24 @@ SCHEMA: dict[str, dict[str, _Key]] = {
 BUNDLED = {"paper": "paper.toml"}
 """Bundled scenarios by name."""
 
+MAX_INTERVALS = 4000
+"""Cap on the number of sampling intervals ``(duration + horizon h) / h`` (the paper: 520)."""
+MAX_HORIZON = 100
+"""Cap on the prediction horizon ``outer_loop.horizon`` (the paper: 20)."""
+MAX_SUBSTEPS = 1000
+"""Cap on ``simulation.substeps`` (RK4 steps per sample; the paper's run: 25)."""
+MAX_RK4_STEPS = 200_000
+"""Cap on the RK4 steps of a cascade run, ``(duration / h) * substeps`` (the paper: 12 500)."""
+H_OVER_GAMMA = (1e-3, 50.0)
+"""Accepted range of ``outer_loop.h / outer_loop.gamma`` (the paper: 0.5).  Outside it the
+discretised filter is numerically degenerate: ``e^{-h/gamma}`` underflows above, the
+input matrix vanishes below."""
+KAPPA_FRACTION_MIN = 1e-6
+"""Smallest accepted ``certificate.kappa_fraction``: below it ``K = -kappa B^T M_c A`` is
+zero to round-off and ``A + B K`` is not Schur in floating point."""
+MAX_GRID_POINTS = 4 * MAX_INTERVALS + 1
+"""Points of the grid on which the reference is checked at load (``h/4`` apart, from ``t = 0``)."""
+
 
 def _where(section: str, key: str) -> str:
     return f"{section}.{key}" if section else key
@@ -102,14 +121,36 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _preview(value: Any, limit: int = 80) -> str:
+    """``repr(value)`` cut to ``limit`` characters with an ellipsis (messages never echo a huge value)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int too large for repr (sys.int_info.str_digits_check_threshold)
+        text = f"<an integer of about {int(value.bit_length() * 0.30103)} digits>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _float(where: str, value: Any) -> float:
+    """A TOML number as a finite float; a huge integer, NaN or infinity is rejected here, at parse time."""
+    try:
+        x = float(value)
+    except OverflowError:
+        raise ScenarioError(
+            f"{where}: the integer {_preview(value)} does not fit a float (at most about 1.8e308); give a real value."
+        ) from None
+    if x != x or x in (float("inf"), float("-inf")):
+        raise ScenarioError(f"{where} must be a finite number; got {x}. Replace NaN/inf by a real value.")
+    return x
+
+
 def _convert(where: str, kind: str, value: Any) -> Any:
     def bad(expected: str) -> ScenarioError:
-        return ScenarioError(f"{where} must be {expected}; got {value!r}.")
+        return ScenarioError(f"{where} must be {expected}; got {_preview(value)}.")
 
     if kind == "number":
         if not _is_number(value):
             raise bad("a number")
-        return float(value)
+        return _float(where, value)
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             raise bad("an integer")
@@ -121,7 +162,7 @@ def _convert(where: str, kind: str, value: Any) -> Any:
     if kind == "numbers3":
         if not (isinstance(value, list) and len(value) == 3 and all(_is_number(v) for v in value)):
             raise bad("a list of 3 numbers")
-        return tuple(float(v) for v in value)
+        return tuple(_float(f"{where}[{i}]", v) for i, v in enumerate(value))
     if kind == "strings3":
         if not (isinstance(value, list) and len(value) == 3 and all(isinstance(v, str) for v in value)):
             raise bad("a list of 3 strings (expressions in t)")
@@ -129,12 +170,12 @@ def _convert(where: str, kind: str, value: Any) -> Any:
     if kind in ("weight12", "weight3"):
         n = 12 if kind == "weight12" else 3
         if isinstance(value, list) and len(value) == n and all(_is_number(v) for v in value):
-            return tuple(float(v) for v in value)
+            return tuple(_float(f"{where}[{i}]", v) for i, v in enumerate(value))
         if (
             isinstance(value, list) and len(value) == n
             and all(isinstance(r, list) and len(r) == n and all(_is_number(v) for v in r) for r in value)
         ):
-            return tuple(tuple(float(v) for v in r) for r in value)
+            return tuple(tuple(_float(f"{where}[{i}][{j}]", v) for j, v in enumerate(r)) for i, r in enumerate(value))
         raise bad(f"a list of {n} numbers (the diagonal) or a {n}x{n} nested list")
     raise AssertionError(kind)  # pragma: no cover - schema is internal
 
@@ -215,15 +256,70 @@ class Scenario:
             try:
                 self._cache[key] = build()
             except MpcCertError as exc:
-                raise type(exc)(f"scenario {self.source}, {label}: {exc}") from exc
+                sep = "" if label.endswith(".") else ": "
+                raise type(exc)(f"{self.source}: {label}{sep}{exc}") from exc
         return self._cache[key]
+
+    def _validate(self) -> None:
+        """Build what every subcommand needs and check the reference on the whole run, at load.
+
+        The reference is evaluated on ``t = 0, h/4, ..., duration + horizon h``:
+        position and its derivatives to order 4, yaw to order 2, and the full
+        reference (attitude, body rate, torque) that the cascade tracks, so
+        that a value that is complex, infinite or undefined anywhere on the
+        run (``sqrt(t)`` as the yaw at ``t = 0``) is bad input for every
+        subcommand, not a failure in the middle of a simulation.
+        """
+        import numpy as np
+
+        from .cascade import AttitudeGains, InitialCondition
+        from .errors import ExpressionError
+
+        self.polytope()
+        self.model()
+        ref = self.reference()
+        vehicle = self.vehicle()
+        o = self.values["outer_loop"]
+        n = round(self.values[""]["duration"] / o["h"]) + o["horizon"]
+        grid = np.linspace(0.0, n * o["h"], min(4 * n + 1, MAX_GRID_POINTS))
+        try:
+            for k in range(5):
+                ref.derivative(k, grid)
+        except ExpressionError as exc:
+            raise ScenarioError(f"{self.source}: reference.position: {exc}") from exc
+        try:
+            for quantity in (ref.yaw, ref.yaw_rate, ref.yaw_acceleration):
+                quantity(grid)
+        except ExpressionError as exc:
+            raise ScenarioError(f"{self.source}: reference.yaw: {exc}") from exc
+        try:
+            with np.errstate(all="ignore"):
+                traj = ref.trajectory(grid, vehicle)
+        except MpcCertError as exc:
+            raise ScenarioError(f"{self.source}: reference: {exc}") from exc
+        bad = ~np.all(np.isfinite(traj.torque), axis=1) | ~np.all(np.isfinite(traj.angular_velocity), axis=1)
+        if np.any(bad):
+            t_bad = float(grid[int(np.argmax(bad))])
+            raise ScenarioError(
+                f"{self.source}: reference: the body rate or the torque of the reference is not finite at "
+                f"t = {t_bad!r}. Change reference.position or reference.yaw."
+            )
+        inner = self.values["inner_loop"]
+        self._once(
+            "gains",
+            lambda: AttitudeGains.proportional(
+                vehicle.J, omega_factor=inner["K_omega_factor"], attitude_factor=inner["K_R_factor"], k=inner["k"]
+            ),
+            "inner_loop",
+        )
+        self._once("initial", lambda: InitialCondition.from_scenario(self), "simulation")
 
     def model(self) -> Any:
         """The :class:`~mpccert.model.OuterLoopModel` of ``[vehicle]`` and ``[outer_loop]``."""
         from .model import OuterLoopModel
 
         v, o = self.values["vehicle"], self.values["outer_loop"]
-        return self._once("model", lambda: OuterLoopModel(drag=v["drag"], gamma=o["gamma"], h=o["h"]), "[outer_loop]")
+        return self._once("model", lambda: OuterLoopModel(drag=v["drag"], gamma=o["gamma"], h=o["h"]), "outer_loop.h, outer_loop.gamma")
 
     def reference(self) -> Any:
         """The :class:`~mpccert.reference.FlatReference` of ``[reference]``."""
@@ -233,7 +329,7 @@ class Scenario:
         return self._once(
             "reference",
             lambda: FlatReference(r["position"], r["yaw"], g=v["g"], drag=v["drag"]),
-            "[reference]",
+            "reference.",
         )
 
     def vehicle(self) -> Any:
@@ -246,7 +342,7 @@ class Scenario:
             lambda: QuadrotorParameters(
                 g=v["g"], J=v["J"], drag=v["drag"], tau_g=v["tau_g"], A=v["A"], C=v["C"], T_max=v["T_max"]
             ),
-            "[vehicle]",
+            "vehicle",
         )
 
     def margin(self) -> Any:
@@ -340,10 +436,133 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<memory>") -> Scenari
             else:
                 out[key] = spec.default
         values[section] = out
-    layout = values["outer_loop"]["Q_layout"]
-    if layout not in ("block", "per-axis"):
-        raise ScenarioError(f"{source}: outer_loop.Q_layout must be 'block' or 'per-axis'; got {layout!r}.")
-    return Scenario(values, source)
+    _check_values(values, source)
+    scenario = Scenario(values, source)
+    scenario._validate()
+    return scenario
+
+
+def _check_values(values: dict[str, dict[str, Any]], source: str) -> None:
+    """Range checks and resource caps of every key, before any object is built.
+
+    Each message names the scenario key, the value, the bound and what to do.
+    """
+    def fail(key: str, value: Any, problem: str, fix: str = "") -> ScenarioError:
+        return ScenarioError(f"{source}: {key} {problem}; got {_preview(value)}." + (f" {fix}" if fix else ""))
+
+    top, veh, ref, o = values[""], values["vehicle"], values["reference"], values["outer_loop"]
+    inner, sim, cert = values["inner_loop"], values["simulation"], values["certificate"]
+
+    # [outer_loop] and the run length
+    h, gamma, duration, N = o["h"], o["gamma"], top["duration"], o["horizon"]
+    if not h > 0:
+        raise fail("outer_loop.h", h, "must be > 0 (the sampling period in s)")
+    if not gamma > 0:
+        raise fail("outer_loop.gamma", gamma, "must be > 0 (the filter time constant in s)")
+    if not duration > 0:
+        raise fail("duration", duration, "must be > 0 (the length of the run in s)")
+    if not 1 <= N <= MAX_HORIZON:
+        raise fail("outer_loop.horizon", N, f"must be an integer between 1 and {MAX_HORIZON} (the cap)",
+                   "The paper uses 20; a longer horizon costs time in every MPC solve.")
+    ratio = h / gamma
+    lo, hi = H_OVER_GAMMA
+    if not lo <= ratio <= hi:
+        raise ScenarioError(
+            f"{source}: outer_loop.h / outer_loop.gamma = {ratio:.3g} (h = {h:g}, gamma = {gamma:g}) is outside "
+            f"[{lo:g}, {hi:g}], where the discretised filter is numerically sound (the paper: 0.05/0.1 = 0.5). "
+            "Change h or gamma."
+        )
+    samples = duration / h
+    intervals = samples + N
+    if not intervals <= MAX_INTERVALS:
+        raise ScenarioError(
+            f"{source}: (duration + outer_loop.horizon * outer_loop.h) / outer_loop.h = {intervals:.4g} sampling "
+            f"intervals (duration = {duration:g}, h = {h:g}, horizon = {N}) is above the cap of {MAX_INTERVALS} "
+            "(the paper: 520). Shorten the run or lengthen h."
+        )
+    steps = round(samples)
+    if steps < 1 or abs(steps * h - duration) > 1e-9 * max(1.0, duration):
+        raise fail("duration", duration, f"must be a positive whole number of samples outer_loop.h = {h:g} "
+                   f"({samples:.6g} samples)", f"Use e.g. {max(1, steps) * h:g}.")
+    if not o["delta"] >= 0:
+        raise fail("outer_loop.delta", o["delta"], "must be >= 0 (the lower thrust margin in m/s^2)")
+    if o["Q_layout"] not in ("block", "per-axis"):
+        raise fail("outer_loop.Q_layout", o["Q_layout"], "must be 'block' or 'per-axis'")
+    _check_matrix(source, "outer_loop.Q", o["Q"], 12, "positive definite (the stage state weight)")
+    _check_matrix(source, "outer_loop.R", o["R"], 3, "positive definite (the stage input weight)")
+
+    # [vehicle]
+    g, T_max = veh["g"], veh["T_max"]
+    if not g > 0:
+        raise fail("vehicle.g", g, "must be > 0 (the gravitational acceleration in m/s^2, e.g. 9.81)")
+    if not T_max > g:
+        raise fail("vehicle.T_max", T_max, f"must exceed vehicle.g = {g:g} (the vehicle must be able to hover)")
+    for i, d in enumerate(veh["drag"]):
+        if not d > 0:
+            raise fail(f"vehicle.drag[{i}]", d, "must be > 0 (mass-normalised drag in 1/s; the paper assumes d > 0)")
+    _check_matrix(source, "vehicle.J", veh["J"], 3, "positive definite (the inertia)")
+    for key in ("A", "C"):
+        _check_matrix(source, f"vehicle.{key}", veh[key], 3, None)
+
+    # [inner_loop]
+    for key in ("K_omega_factor", "K_R_factor"):
+        if not inner[key] > 0:
+            raise fail(f"inner_loop.{key}", inner[key], "must be > 0 (the gain is this factor times J)")
+    for i, k in enumerate(inner["k"]):
+        if not k > 0:
+            raise fail(f"inner_loop.k[{i}]", k, "must be > 0 (eq. tau)")
+
+    # [simulation]
+    M = sim["substeps"]
+    if not 1 <= M <= MAX_SUBSTEPS:
+        raise fail("simulation.substeps", M, f"must be an integer between 1 and {MAX_SUBSTEPS} (the cap)",
+                   "The paper's run uses 25 (a 2 ms RK4 step).")
+    if steps * M > MAX_RK4_STEPS:
+        raise ScenarioError(
+            f"{source}: a cascade run of duration / outer_loop.h * simulation.substeps = {steps} * {M} = "
+            f"{steps * M} RK4 steps is above the cap of {MAX_RK4_STEPS} (the paper: 12500). "
+            "Lower simulation.substeps or shorten the run."
+        )
+
+    # [certificate]
+    if cert["mc_method"] not in ("lyapunov", "sdp"):
+        raise fail("certificate.mc_method", cert["mc_method"], "must be 'lyapunov' or 'sdp'")
+    kf = cert["kappa_fraction"]
+    if not KAPPA_FRACTION_MIN <= kf < 1:
+        raise fail("certificate.kappa_fraction", kf, f"must lie in [{KAPPA_FRACTION_MIN:g}, 1): eq. (kappa) is "
+                   f"strict, and below {KAPPA_FRACTION_MIN:g} the gain K vanishes in floating point",
+                   "The default is 0.5.")
+    if not cert["lu_factor"] > 1:
+        raise fail("certificate.lu_factor", cert["lu_factor"], "must be > 1 (L_u u_max > 1)")
+    if not cert["theta_factor"] >= 1:
+        raise fail("certificate.theta_factor", cert["theta_factor"], "must be >= 1 (Theta >= Theta_min)")
+
+
+def _check_matrix(source: str, key: str, value: Any, n: int, definite: str | None) -> None:
+    """A weight or vehicle matrix (a diagonal or an n x n nested list): finite; symmetric PD if asked."""
+    import numpy as np
+
+    arr = np.array(value, dtype=np.float64)
+    if arr.ndim == 1:
+        arr = np.diag(arr)
+    if not np.all(np.isfinite(arr)):
+        raise ScenarioError(f"{source}: {key} must be finite; got {_preview(value)}.")
+    if definite is None:
+        return
+    scale = max(1.0, float(np.max(np.abs(arr))))
+    if float(np.max(np.abs(arr - arr.T))) > 1e-12 * scale:
+        raise ScenarioError(f"{source}: {key} must be symmetric; got {_preview(value)}.")
+    with np.errstate(all="ignore"):
+        lam = np.linalg.eigvalsh(0.5 * (arr + arr.T))
+    if not lam[0] > 0:
+        raise ScenarioError(
+            f"{source}: {key} must be {definite}; its smallest eigenvalue is {lam[0]:.6g}: {_preview(value)}."
+        )
+    if lam[-1] / lam[0] > 1e12:
+        raise ScenarioError(
+            f"{source}: {key} has condition number {lam[-1] / lam[0]:.3g} (the cap is 1e12): "
+            f"{_preview(value)}. Rescale its entries to a narrower range."
+        )
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -354,11 +573,16 @@ def load_scenario(path: str | Path) -> Scenario:
     ScenarioError
         If the file cannot be read, is not valid TOML, or fails validation.
     """
+    if isinstance(path, bool) or not isinstance(path, (str, PathLike)):
+        raise ScenarioError(
+            f"load_scenario needs a path (str or os.PathLike) to a TOML file; got {type(path).__name__} "
+            f"{_preview(path)}. For data already in memory use parse_scenario."
+        )
     p = Path(path)
     try:
         text = p.read_bytes()
     except OSError as exc:
-        raise ScenarioError(f"cannot read scenario file {str(p)!r}: {exc.strerror}.") from exc
+        raise ScenarioError(f"cannot read scenario file {_preview(str(p))}: {exc.strerror or exc}.") from exc
     try:
         data = tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

@@ -94,23 +94,33 @@ def test_scenario_error_is_value_error():
 @pytest.mark.parametrize(
     "edit, error, match",
     [
-        (lambda d: d["outer_loop"].update(h=-0.05), InvalidParameterError, "h must be > 0"),
-        (lambda d: d["outer_loop"].update(gamma=0.0), InvalidParameterError, "gamma must be > 0"),
-        (lambda d: d["vehicle"].update(drag=[0.26, -0.28, 0.42]), InvalidParameterError, r"drag\[1\]"),
-        (lambda d: d["vehicle"].update(T_max=9.0), InvalidParameterError, "T_max must exceed g"),
-        (lambda d: d["outer_loop"].update(delta=-1.0), InvalidParameterError, "delta must be >= 0"),
-        (lambda d: d["vehicle"].update(T_max=36.0), InfeasibleReferenceError, "first at t ="),
-        (lambda d: d["reference"].update(position=["2*cos(4*t)", "2*sin(4*t)", "-10 + 2*sin(2*t"]), MpcCertError, "position"),
-        (lambda d: d["reference"].update(yaw="0.2*s"), MpcCertError, "s"),
-        (lambda d: d["outer_loop"].update(polytope="sphere"), InvalidParameterError, "polytope must be one of"),
-        (lambda d: d.update(duration=25.01), InvalidParameterError, "whole number of samples"),
+        (lambda d: d["outer_loop"].update(h=-0.05), ScenarioError, r"outer_loop\.h must be > 0.*got -0\.05"),
+        (lambda d: d["outer_loop"].update(gamma=0.0), ScenarioError, r"outer_loop\.gamma must be > 0"),
+        (lambda d: d["vehicle"].update(drag=[0.26, -0.28, 0.42]), ScenarioError, r"vehicle\.drag\[1\] must be > 0"),
+        (lambda d: d["vehicle"].update(T_max=9.0), ScenarioError, r"vehicle\.T_max must exceed vehicle\.g"),
+        (lambda d: d["outer_loop"].update(delta=-1.0), ScenarioError, r"outer_loop\.delta must be >= 0"),
+        (lambda d: d["reference"].update(position=["2*cos(4*t)", "2*sin(4*t)", "-10 + 2*sin(2*t"]), MpcCertError,
+         r"reference\.position\[2\]: cannot parse"),
+        (lambda d: d["reference"].update(yaw="0.2*s"), MpcCertError, r"reference\.yaw: unknown symbol at column 5: 's'"),
+        (lambda d: d["outer_loop"].update(polytope="sphere"), InvalidParameterError, r"outer_loop\.polytope: polytope must be one of"),
+        (lambda d: d.update(duration=25.01), ScenarioError, r"duration must be a positive whole number of samples"),
     ],
 )
-def test_bad_physical_values_are_typed_errors(edit, error, match):
+def test_bad_values_are_rejected_at_load(edit, error, match):
+    # every input is validated when the scenario is read, before any work
     d = copy.deepcopy(_paper_dict())
     edit(d)
-    s = parse_scenario(d, source="test.toml")
     with pytest.raises(error, match=match) as info:
+        parse_scenario(d, source="test.toml")
+    assert str(info.value).startswith("test.toml: ")
+
+
+def test_infeasible_reference_is_a_typed_error_at_certify():
+    # the thrust band is checked where rho is computed (it needs the minimisation of rho)
+    d = copy.deepcopy(_paper_dict())
+    d["vehicle"]["T_max"] = 36.0
+    s = parse_scenario(d, source="test.toml")
+    with pytest.raises(InfeasibleReferenceError, match="first at t =") as info:
         s.certify()
     assert "test.toml" in str(info.value)
 

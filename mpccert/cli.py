@@ -364,26 +364,27 @@ def _run_command(args: argparse.Namespace) -> int:
     buffer = io.StringIO()
     code: int
     message: str | None = None
+    failure: BaseException | None = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             with contextlib.redirect_stdout(buffer):
                 code = int(args.func(args))
         except _UsageError as exc:
-            code, message = EXIT_BAD_INPUT, f"mpccert: error: {_one_line(str(exc))}"
+            code, message, failure = EXIT_BAD_INPUT, f"mpccert: error: {_one_line(str(exc))}", exc
         except SolverError as exc:
-            code = EXIT_INTERNAL_ERROR
+            code, failure = EXIT_INTERNAL_ERROR, exc
             message = f"mpccert: error: solver failure: {_one_line(str(exc))} (rerun with --debug for the traceback)"
         except MpcCertError as exc:
-            code, message = EXIT_BAD_INPUT, f"mpccert: error: {_one_line(str(exc))}"
+            code, message, failure = EXIT_BAD_INPUT, f"mpccert: error: {_one_line(str(exc))}", exc
         except (KeyboardInterrupt, SystemExit):
             raise
         except BaseException as exc:  # noqa: BLE001 - every other failure is an internal error, status 3
-            code = EXIT_INTERNAL_ERROR
+            code, failure = EXIT_INTERNAL_ERROR, exc
             message = (f"mpccert: error: internal error: {_one_line(f'{type(exc).__name__}: {exc}')} "
                        "(rerun with --debug for the traceback)")
-        if message is not None and debug:
-            traceback.print_exc(file=sys.stderr)
+        if failure is not None and debug:
+            traceback.print_exception(failure, file=sys.stderr)
     if message is not None:
         print(message, file=sys.stderr)
         return code

@@ -697,7 +697,7 @@ class FlatReference:
             i, j = (int(x) for x in np.argwhere(~finite)[0])
             raise ExpressionError(
                 f"the {quantity} is not finite at t = {float(times[i])!r}: {labels[j]} = "
-                f"{out[i, j]!r} (expression {_short(exprs[j])}). Restrict t to the domain of the "
+                f"{float(out[i, j])!r} (expression {_short(exprs[j])}). Restrict t to the domain of the "
                 f"expression or change the expression."
             )
         return out

@@ -94,13 +94,13 @@ SCHEMA: dict[str, dict[str, _Key]] = {
 BUNDLED = {"paper": "paper.toml"}
 """Bundled scenarios by name."""
 
-MAX_INTERVALS = 4000
+MAX_INTERVALS = 2000
 """Cap on the number of sampling intervals ``(duration + horizon h) / h`` (the paper: 520)."""
-MAX_HORIZON = 100
+MAX_HORIZON = 50
 """Cap on the prediction horizon ``outer_loop.horizon`` (the paper: 20)."""
 MAX_SUBSTEPS = 1000
 """Cap on ``simulation.substeps`` (RK4 steps per sample; the paper's run: 25)."""
-MAX_RK4_STEPS = 200_000
+MAX_RK4_STEPS = 100_000
 """Cap on the RK4 steps of a cascade run, ``(duration / h) * substeps`` (the paper: 12 500)."""
 H_OVER_GAMMA = (1e-3, 50.0)
 """Accepted range of ``outer_loop.h / outer_loop.gamma`` (the paper: 0.5).  Outside it the

@@ -27,7 +27,6 @@ from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
-import scipy.optimize
 
 from ._validation import as_positive_int, as_scalar
 from .errors import InfeasibleReferenceError, InvalidParameterError
@@ -192,31 +191,20 @@ class ThrustMargin:
         xtol = as_scalar("xtol", xtol, positive=True)
 
         n = self._steps + self._horizon
-        frac = np.linspace(0.0, 1.0, S)
-        grid = self._h * (np.arange(n)[:, None] + frac[None, :])          # (n, S)
-        values = self.rho(grid.ravel()).reshape(grid.shape)
-        self._check_feasible(grid.ravel(), values.ravel())
-        idx = np.argmin(values, axis=1)
-        rho_k = values[np.arange(n), idx].copy()
-        argmin_t = grid[np.arange(n), idx].copy()
-        # Refine around every local minimum of the samples (endpoints
-        # included), not only the smallest one: a deeper minimum may lie
-        # between two samples next to a shallower sampled one.
-        padded = np.pad(values, ((0, 0), (1, 1)), constant_values=np.inf)
-        local = (values <= padded[:, :-2]) & (values <= padded[:, 2:])
-        objective = lambda s: float(self.rho(s)[0])  # noqa: E731
-        for j, i in zip(*np.nonzero(local)):
-            lo, hi = grid[j, max(i - 1, 0)], grid[j, min(i + 1, S - 1)]
-            res = scipy.optimize.minimize_scalar(
-                objective, bounds=(lo, hi), method="bounded", options={"xatol": xtol * self._h}
-            )
-            if res.fun < rho_k[j]:
-                rho_k[j], argmin_t[j] = float(res.fun), float(res.x)
+        lo_T, lo_t, hi_T, hi_t = self._thrust_extrema(n, S, xtol * self._h)
+        lower = lo_T - self._delta          # branch T_bar - delta, at the smallest T_bar
+        upper = self._T_max - hi_T          # branch T_max - T_bar, at the largest T_bar
+        use_upper = upper < lower
+        rho_k = np.where(use_upper, upper, lower)
+        argmin_t = np.where(use_upper, hi_t, lo_t)
         self._check_feasible(argmin_t, rho_k)
-        rho_k.setflags(write=False)
-        argmin_t.setflags(write=False)
+        for arr in (rho_k, argmin_t, lo_T, lo_t, hi_T, hi_t):
+            arr.setflags(write=False)
         self._rho_k = rho_k
         self._argmin_t = argmin_t
+        # the float extrema of T_bar per interval: starting points of the enclosure
+        self._extrema = (lo_T, lo_t, hi_T, hi_t)
+        self._enclosures: dict[float, Any] = {}
 
     # ------------------------------------------------------------------ API
     @property
@@ -305,6 +293,57 @@ class ThrustMargin:
         return hgamma_condition(self._rho_k, self._h / gamma)
 
     # ------------------------------------------------------------ internal
+    def _thrust_extrema(self, n: int, S: int, xatol: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Smallest and largest :math:`\\bar T` on every interval ``j < n``, with the times they are attained.
+
+        The intervals are processed in chunks of about ``_CHUNK_POINTS`` samples so that memory stays
+        bounded on long runs; the sampled :math:`\\rho` is checked for feasibility chunk by chunk, in time
+        order, so the first infeasible sample is the one reported.
+        """
+        lo_T, lo_t = np.empty(n), np.empty(n)
+        hi_T, hi_t = np.empty(n), np.empty(n)
+        frac = np.linspace(0.0, 1.0, S)
+        rate = _thrust_rate_function(self._reference)
+        per_chunk = max(1, _CHUNK_POINTS // S)
+        for start in range(0, n, per_chunk):
+            stop = min(n, start + per_chunk)
+            grid = self._h * (np.arange(start, stop)[:, None] + frac[None, :])
+            flat = grid.ravel()
+            T = self._thrust(flat).reshape(grid.shape)
+            self._check_feasible(flat, np.minimum(T - self._delta, self._T_max - T).ravel())
+            dT = None if rate is None else rate(flat, T.ravel()).reshape(grid.shape)
+            # one refinement pass for both extrema: minimise +T and -T over the candidate brackets
+            brackets_lo = _candidate_brackets(grid, T, dT)
+            brackets_hi = _candidate_brackets(grid, -T, None if dT is None else -dT)
+            rows = np.concatenate([brackets_lo[0], brackets_hi[0]])
+            a = np.concatenate([brackets_lo[1], brackets_hi[1]])
+            b = np.concatenate([brackets_lo[2], brackets_hi[2]])
+            sign = np.concatenate([np.ones(brackets_lo[0].size), -np.ones(brackets_hi[0].size)])
+            x, fx = _golden_section(lambda s: sign * self._thrust(s), a, b, xatol)
+            for which, s, vals in ((0, 1.0, T), (1, -1.0, -T)):
+                i = np.argmin(vals, axis=1)
+                best = vals[np.arange(vals.shape[0]), i].copy()
+                at = grid[np.arange(vals.shape[0]), i].copy()
+                mask = sign == s
+                r, fr, xr = rows[mask], fx[mask], x[mask]
+                # the smallest refined value per row (several brackets may share a row)
+                order = np.lexsort((fr, r))
+                r, fr, xr = r[order], fr[order], xr[order]
+                first = np.ones(r.size, dtype=bool)
+                first[1:] = r[1:] != r[:-1]
+                r, fr, xr = r[first], fr[first], xr[first]
+                better = fr < best[r]
+                best[r[better]] = fr[better]
+                at[r[better]] = xr[better]
+                if which == 0:
+                    lo_T[start:stop], lo_t[start:stop] = best, at
+                else:
+                    hi_T[start:stop], hi_t[start:stop] = -best, at
+        return lo_T, lo_t, hi_T, hi_t
+
+    def _thrust(self, t: FloatArray) -> FloatArray:
+        return np.asarray(self._reference.thrust(t), dtype=np.float64).reshape(t.shape)
+
     def _check_feasible(self, t: FloatArray, rho: FloatArray) -> None:
         bad = np.flatnonzero(~(rho > 0))
         if bad.size == 0:
@@ -323,6 +362,96 @@ class ThrustMargin:
             f"the reference is infeasible: rho(t) = {float(rho[first]):.6g} <= 0 first at "
             f"t = {t0:.6g} s ({which}); {fix}."
         )
+
+
+#: Samples evaluated at once by :class:`ThrustMargin` (bounds the memory of long runs).
+_CHUNK_POINTS = 1 << 17
+#: The golden ratio's reciprocal, the step of the golden-section search.
+_INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+def _thrust_rate_function(reference: Any) -> Any:
+    r"""``rate(t, T) -> dT/dt`` from the reference's thrust vector and its rate, or None.
+
+    :math:`\dot{\bar T} = \bar f\cdot\dot{\bar f}/\bar T` with :math:`\bar f = g z_G - D\bar v - \bar a`
+    and :math:`\dot{\bar f} = -D\bar a - \dddot{\bar p}` (``thrust_vector`` and ``thrust_vector_rate`` of
+    :class:`~mpccert.reference.FlatReference`).  A reference that gives only ``thrust(t)`` gets None:
+    its brackets are then chosen from the sample values alone.
+    """
+    vec = getattr(reference, "thrust_vector", None)
+    vec_rate = getattr(reference, "thrust_vector_rate", None)
+    if not (callable(vec) and callable(vec_rate)):
+        return None
+
+    def rate(t: FloatArray, T: FloatArray) -> FloatArray:
+        f = np.asarray(vec(t), dtype=np.float64)
+        fd = np.asarray(vec_rate(t), dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.einsum("ij,ij->i", f, fd) / T
+
+    return rate
+
+
+def _candidate_brackets(
+    grid: FloatArray, F: FloatArray, dF: FloatArray | None
+) -> tuple[npt.NDArray[np.intp], FloatArray, FloatArray]:
+    r"""Brackets ``(row, a, b)`` that hold a local minimum of ``F`` strictly between samples.
+
+    With the derivative, a sub-interval :math:`[a, b]` between neighbouring samples is a bracket when
+    the samples prove an interior minimum: :math:`F'(a) < 0` and (:math:`F'(b) > 0` or
+    :math:`F(b) \ge F(a)`), or :math:`F'(b) > 0` and :math:`F(a) \ge F(b)`.  Without it, every sample
+    that is a local minimum of the samples (endpoints included) and strictly below at least one
+    neighbour brackets the two sub-intervals around it.  A flat stretch (equal samples, zero
+    derivative) brackets nothing: its samples are its minimum.  This is the fix for the hover cliff:
+    a constant :math:`\rho` used to count every sample as a local minimum.
+    """
+    m, S = F.shape
+    if dF is not None:
+        Fa, Fb, da, db = F[:, :-1], F[:, 1:], dF[:, :-1], dF[:, 1:]
+        cand = ((da < 0) & ((db > 0) | (Fb >= Fa))) | ((db > 0) & (Fa >= Fb))
+        rows, cols = np.nonzero(cand)
+        return rows, grid[rows, cols], grid[rows, cols + 1]
+    left = np.full((m, S), np.inf)
+    right = np.full((m, S), np.inf)
+    left[:, 1:], right[:, :-1] = F[:, :-1], F[:, 1:]
+    has_left = np.zeros((m, S), dtype=bool)
+    has_left[:, 1:] = True
+    has_right = np.zeros((m, S), dtype=bool)
+    has_right[:, :-1] = True
+    local = (F <= left) & (F <= right) & ((has_left & (F < left)) | (has_right & (F < right)))
+    rows, cols = np.nonzero(local)
+    lo = np.maximum(cols - 1, 0)
+    hi = np.minimum(cols + 1, S - 1)
+    return rows, grid[rows, lo], grid[rows, hi]
+
+
+def _golden_section(func: Any, a: FloatArray, b: FloatArray, xatol: float) -> tuple[FloatArray, FloatArray]:
+    """Vectorised golden-section search for a local minimum of ``func`` on every ``[a_i, b_i]``.
+
+    ``func`` maps an ``(m,)`` array of times to ``(m,)`` values; one call per iteration evaluates all
+    brackets at once.  Stops when every bracket is narrower than ``xatol``; returns the best point
+    found in each bracket and its value (interior points only: the caller holds the endpoint values).
+    """
+    if a.size == 0:
+        return a.copy(), a.copy()
+    a, b = a.astype(np.float64, copy=True), b.astype(np.float64, copy=True)
+    c = b - _INV_PHI * (b - a)
+    d = a + _INV_PHI * (b - a)
+    fc, fd = func(c), func(d)
+    width = float(np.max(b - a))
+    iterations = max(0, math.ceil(math.log(max(width, xatol) / xatol) / math.log(1.0 / _INV_PHI)))
+    for _ in range(iterations):
+        left = fc < fd                          # the minimum is in [a, d]: drop (d, b]
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+        x = np.where(left, b - _INV_PHI * (b - a), a + _INV_PHI * (b - a))
+        fx = func(x)
+        d, fd, c, fc = (
+            np.where(left, c, x), np.where(left, fc, fx),
+            np.where(left, x, d), np.where(left, fx, fd),
+        )
+    use_c = fc <= fd
+    return np.where(use_c, c, d), np.where(use_c, fc, fd)
 
 
 @dataclass(frozen=True, eq=False)

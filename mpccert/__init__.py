@@ -25,7 +25,7 @@ from .errors import (
     UncontrollableError,
 )
 from .layout import block_to_per_axis, per_axis_to_block, to_block
-from .margin import HGammaCondition, HGammaGrid, ThrustMargin, hgamma_condition, hgamma_grid
+from .margin import HGammaCondition, HGammaGrid, RhoEnclosure, ThrustMargin, hgamma_condition, hgamma_grid
 from .model import OuterLoopModel
 from .polytope import (
     InscribedCube,
@@ -107,6 +107,7 @@ __all__ = [
     "polytope_by_name",
     "QuadrotorParameters",
     "rho_star",
+    "RhoEnclosure",
     "RhoStar",
     "Scenario",
     "ScenarioError",

@@ -22,6 +22,7 @@ step :math:`k < K` and every prediction step :math:`i \le N`.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -31,7 +32,7 @@ import numpy.typing as npt
 from ._validation import as_positive_int, as_scalar
 from .errors import InfeasibleReferenceError, InvalidParameterError
 
-__all__ = ["ThrustMargin", "HGammaCondition", "HGammaGrid", "SupportsThrust", "hgamma_condition", "hgamma_grid"]
+__all__ = ["ThrustMargin", "RhoEnclosure", "HGammaCondition", "HGammaGrid", "SupportsThrust", "hgamma_condition", "hgamma_grid"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -102,6 +103,58 @@ def hgamma_condition(rho_k: Any, h_over_gamma: float) -> HGammaCondition:
         margin=float(ratios[worst] - bound),
         violations=violations,
     )
+
+
+@dataclass(frozen=True, eq=False)
+class RhoEnclosure:
+    r"""Proved bounds on every interval minimum :math:`\rho(j) = \min_{[t_j, t_{j+1}]}\rho` (eq. R(k)).
+
+    Computed by :meth:`ThrustMargin.enclosure` in ball arithmetic (python-flint ``arb``, outward
+    rounding) from the reference's symbolic thrust, over the exact closed intervals
+    :math:`[jh, (j+1)h]`.  Unlike :attr:`ThrustMargin.rho_k` (a float estimate that a dip narrower
+    than the sample spacing can escape), ``lower`` cannot miss a dip.
+
+    Attributes
+    ----------
+    lower : (K+N,) ndarray
+        Read-only; proved ``lower[j] <= min over [t_j, t_{j+1}] of rho`` (a float rounded down;
+        ``-inf`` where nothing better could be proved).
+    upper : (K+N,) ndarray
+        Read-only; proved ``min over [t_j, t_{j+1}] of rho <= upper[j]`` (a float rounded up: the
+        upper end of the ball :math:`\rho(p)` at the best point ``p`` found in the interval).
+    rtol : float
+        The requested tolerance: ``upper - lower <= rtol * max(1, |upper|)`` where ``converged``.
+    converged : (K+N,) bool ndarray
+        Read-only; where the tolerance was met.  Where it was not (the evaluation budget was
+        spent), ``lower`` is still a valid, looser bound.
+    evaluations : int
+        Ball evaluations of the thrust (or of the thrust and its rate) used.
+    seconds : float
+        Wall time of the computation [s].
+
+    Notes
+    -----
+    A negative ``upper[j]`` proves that :math:`\rho` dips below 0 in interval ``j``: the
+    reference is infeasible there although the sampled estimate may not show it.  The
+    enclosure reports it and does not raise.
+    """
+
+    lower: FloatArray
+    upper: FloatArray
+    rtol: float
+    converged: npt.NDArray[np.bool_]
+    evaluations: int
+    seconds: float
+
+    @property
+    def min_lower(self) -> float:
+        """``min(lower)``: a proved lower bound of :math:`\min_t\rho(t)` over the whole run plus horizon."""
+        return float(np.min(self.lower))
+
+    @property
+    def all_converged(self) -> bool:
+        """Whether every interval met the tolerance."""
+        return bool(np.all(self.converged))
 
 
 class ThrustMargin:
@@ -285,7 +338,71 @@ class ThrustMargin:
         other._rho_k = const
         other._argmin_t = at
         other._time_invariant = True
+        other._ti_enclosures = {}
         return other
+
+    def enclosure(self, *, rtol: float = 1e-9) -> RhoEnclosure:
+        r"""Proved lower and upper bounds of every :math:`\rho(j)`, computed once per ``rtol``.
+
+        Each :math:`\rho(j) = \min_{[jh, (j+1)h]}\rho` is enclosed in ball arithmetic from the
+        reference's symbolic thrust (``thrust_vector_expr`` or ``thrust_expr``, as
+        :class:`~mpccert.reference.FlatReference` provides) by adaptive bisection with the
+        mean-value and monotonicity forms of :math:`\bar T`, starting from the float minimisers
+        of :attr:`rho_k`; see :class:`RhoEnclosure` and ``docs/theory.md``.
+
+        For a copy from :meth:`to_time_invariant` every entry is the enclosure of
+        :math:`\min_j \rho(j)`: ``lower = min_j lower_j`` and ``upper = min_j upper_j`` of the
+        time-varying enclosure.
+
+        Parameters
+        ----------
+        rtol : float, optional
+            Target ``upper - lower <= rtol * max(1, |upper|)`` per interval; in (0, 1), default
+            1e-9.  Intervals that cannot meet it within the evaluation budget (4000 ball
+            evaluations each) keep a valid looser ``lower`` and ``converged = False``.
+
+        Returns
+        -------
+        RhoEnclosure
+
+        Raises
+        ------
+        InvalidParameterError
+            If ``rtol`` is not in (0, 1).
+        ExpressionError
+            If the reference has no symbolic thrust, or it uses a function the ball arithmetic
+            does not support (supported: sin cos tan exp log sqrt sinh cosh tanh atan asin acos,
+            powers, + - * /).  A :math:`\rho` that dips to or below 0 is *not* an error: it shows
+            as ``upper <= 0``.
+        """
+        rtol = as_scalar("rtol", rtol, positive=True, fix="rtol is a relative tolerance such as 1e-9.")
+        if not rtol < 1.0:
+            raise InvalidParameterError(f"rtol must be below 1 (a relative tolerance such as 1e-9); got {rtol}.")
+        key = float(rtol)
+        cache = self._enclosures
+        if key not in cache:
+            from ._enclosure import enclose_interval_minima
+
+            _, lo_t, _, hi_t = self._extrema
+            lower, upper, conv, evals, secs = enclose_interval_minima(
+                self._reference, T_max=self._T_max, delta=self._delta, h=self._h,
+                n=self._steps + self._horizon, starts=(lo_t, hi_t), rtol=key,
+            )
+            cache[key] = _readonly_enclosure(lower, upper, key, conv, evals, secs)
+        base = cache[key]
+        if not self.time_invariant:
+            return base
+        ti = self.__dict__.setdefault("_ti_enclosures", {})
+        if key not in ti:
+            t0 = time.perf_counter()
+            lo, hi = float(np.min(base.lower)), float(np.min(base.upper))
+            n = base.lower.size
+            ti[key] = _readonly_enclosure(
+                np.full(n, lo), np.full(n, hi), key,
+                np.full(n, hi - lo <= key * max(1.0, abs(hi))),
+                base.evaluations, base.seconds + time.perf_counter() - t0,
+            )
+        return ti[key]
 
     def hgamma(self, gamma: float) -> HGammaCondition:
         """The h/γ condition (eq. h/gam cons) over every consecutive pair of :attr:`rho_k`."""
@@ -362,6 +479,13 @@ class ThrustMargin:
             f"the reference is infeasible: rho(t) = {float(rho[first]):.6g} <= 0 first at "
             f"t = {t0:.6g} s ({which}); {fix}."
         )
+
+
+def _readonly_enclosure(lower: FloatArray, upper: FloatArray, rtol: float, converged: Any, evaluations: int, seconds: float) -> RhoEnclosure:
+    arrays = [np.array(lower, dtype=np.float64), np.array(upper, dtype=np.float64), np.array(converged, dtype=bool)]
+    for arr in arrays:
+        arr.setflags(write=False)
+    return RhoEnclosure(arrays[0], arrays[1], float(rtol), arrays[2], int(evaluations), float(seconds))
 
 
 #: Samples evaluated at once by :class:`ThrustMargin` (bounds the memory of long runs).

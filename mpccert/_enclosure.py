@@ -1,0 +1,392 @@
+r"""Rigorous enclosures of :math:`\rho_{i|k} = \min_{[t_j, t_{j+1}]}\rho` in Arb ball arithmetic.
+
+Private module behind :meth:`mpccert.margin.ThrustMargin.enclosure`.
+
+The reference's symbolic thrust is compiled, node by node, into a Python
+function over python-flint ``arb`` balls (midpoint-radius intervals with
+outward rounding): only ``+ - * /``, powers and the elementary functions of
+:data:`ALLOWED_FUNCTIONS` are accepted, anything else raises
+:class:`~mpccert.errors.ExpressionError`.  Every ball operation returns a
+ball that contains the exact result for every point of its inputs, so the
+bounds below hold for the real-number :math:`\rho`, not for its
+floating-point evaluation.
+
+For an interval :math:`X = [a, b]`, :math:`\bar T(X)` is enclosed by
+
+* the natural extension :math:`\sqrt{\sum_i f_i(X)^2}` (each square tight,
+  also over balls containing 0), intersected with
+* the mean-value form :math:`\bar T(c) + \bar T'(X)\,(X - c)`, :math:`c`
+  the midpoint, :math:`\bar T' = \bar f\cdot\dot{\bar f}/\bar T`, or, when
+  :math:`\bar T'(X)` excludes 0,
+* the monotone form :math:`[\bar T(a), \bar T(b)]` (or reversed).
+
+Since :math:`\rho = \min(\bar T - \delta,\ T_{\max} - \bar T)`, a ball
+:math:`R \ni \bar T(X)` bounds :math:`\min_X \rho \ge \min(\underline R -
+\delta,\ T_{\max} - \overline R)`: there is no kink to handle.  Upper bounds
+are point values: :math:`\min_{[t_j, t_{j+1}]}\rho \le \rho(p)` for every
+point :math:`p` of the interval, and the upper end of the ball
+:math:`\rho(p)` is used, at the float minimisers of :class:`ThrustMargin`
+(the best points found), at the endpoints and at every midpoint the
+bisection evaluates.  A branch-and-bound bisection refines the
+sub-intervals whose lower bound is more than the tolerance below the best
+upper bound, breadth first, until none is left or the budget is spent.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import sympy
+
+from .errors import ExpressionError
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Elementary functions the compiler accepts (sympy class name -> arb method).
+ALLOWED_FUNCTIONS = {
+    "sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "log",
+    "sinh": "sinh", "cosh": "cosh", "tanh": "tanh",
+    "atan": "atan", "asin": "asin", "acos": "acos",
+}
+#: Working precision of the ball arithmetic [bits].
+PRECISION = 64
+#: Ball evaluations allowed per interval before it is reported as not converged.
+BUDGET_PER_INTERVAL = 4000
+
+
+def _flint() -> Any:
+    import flint
+
+    return flint
+
+
+# ------------------------------------------------------------------ ball helpers
+def _powi(x: Any, n: int) -> Any:
+    """``x**n`` for an integer ``n``, tight also when the ball ``x`` contains 0.
+
+    (python-flint's ``arb ** int`` goes through ``exp(n log x)`` for inexact balls and
+    returns nan or a very wide ball there.)
+    """
+    arb = type(x)
+    if n == 0:
+        return arb(1)
+    if n < 0:
+        return 1 / _powi(x, -n)
+    if n == 1:
+        return x
+    lo, hi = x.lower(), x.upper()
+    if not (lo.is_finite() and hi.is_finite()):
+        return arb("nan")
+
+    def point(p: Any) -> Any:  # |p|**n of an exact point by repeated squaring
+        p = abs(p)
+        result, base, k = arb(1), p, n
+        while k:
+            if k & 1:
+                result = result * base
+            k >>= 1
+            if k:
+                base = base * base
+        return result
+
+    if n % 2 == 0:
+        if lo >= 0:
+            return point(lo).union(point(hi))
+        if hi <= 0:
+            return point(hi).union(point(lo))
+        return arb(0).union(point(lo).union(point(hi)))
+
+    def signed(p: Any) -> Any:
+        return point(p) if p >= 0 else -point(p)
+
+    return signed(lo).union(signed(hi))  # odd powers are increasing
+
+
+def _powr(x: Any, y: Any) -> Any:
+    """``x**y`` for a non-integer exponent, ``exp(y log x)``: nan unless ``x > 0``."""
+    return (y * x.log()).exp()
+
+
+def _sqrt_nonneg(x: Any) -> Any:
+    """``sqrt`` of a quantity known to be >= 0 (a sum of squares): the ball's negative part is dropped."""
+    return x.sqrt() if x > 0 else x.nonnegative_part().sqrt()
+
+
+def down(x: Any) -> float:
+    """The largest float ``<=`` every point of the ball ``x`` (``-inf`` if ``x`` is not finite)."""
+    if not x.is_finite():
+        return -math.inf
+    lo = x.lower()
+    f = float(lo)
+    if type(x)(f) > lo:
+        f = math.nextafter(f, -math.inf)
+    return f
+
+
+def up(x: Any) -> float:
+    """The smallest float ``>=`` every point of the ball ``x`` (``inf`` if ``x`` is not finite)."""
+    if not x.is_finite():
+        return math.inf
+    hi = x.upper()
+    f = float(hi)
+    if type(x)(f) < hi:
+        f = math.nextafter(f, math.inf)
+    return f
+
+
+# ------------------------------------------------------------------ compiler
+class _Emitter:
+    """Turn whitelisted sympy trees into Python source over ``arb`` (constants become named balls)."""
+
+    def __init__(self, t: sympy.Symbol, names: dict[sympy.Symbol, str], where: str) -> None:
+        self.t = t
+        self.names = names
+        self.where = where
+        self.constants: dict[str, Any] = {}
+        self._cache: dict[Any, str] = {}
+
+    def const(self, key: Any, make: Callable[[], Any]) -> str:
+        if key not in self._cache:
+            name = f"c{len(self.constants)}"
+            self.constants[name] = make()
+            self._cache[key] = name
+        return self._cache[key]
+
+    def __call__(self, e: sympy.Basic) -> str:
+        arb = _flint().arb
+        if e == self.t:
+            return "t"
+        if isinstance(e, sympy.Symbol):
+            if e in self.names:
+                return self.names[e]
+            raise ExpressionError(
+                f"{self.where}: the enclosure cannot evaluate the symbol {e} (the only free symbol "
+                f"allowed is the time t)."
+            )
+        if e.is_Integer:
+            v = int(e)
+            return self.const(("int", v), lambda: arb(v))
+        if e.is_Rational:
+            p, q = int(e.p), int(e.q)
+            return self.const(("rat", p, q), lambda: arb(p) / arb(q))
+        if e.is_Float:
+            v = float(e)
+            if not math.isfinite(v):
+                raise ExpressionError(f"{self.where}: the constant {e} is not finite.")
+            exact = e._prec <= 53  # a 53-bit sympy Float is this double exactly
+            return self.const(("float", v, exact), lambda: arb(v) if exact else arb(v, abs(v) * 2.0**-52))
+        if e is sympy.pi:
+            return self.const("pi", arb.pi)
+        if e is sympy.E:
+            return self.const("e", lambda: arb(1).exp())
+        if e.is_Add:
+            return "(" + " + ".join(self(a) for a in e.args) + ")"
+        if e.is_Mul:
+            return "(" + "*".join(self(a) for a in e.args) + ")"
+        if e.is_Pow:
+            base, ex = e.args
+            b = self(base)
+            if ex.is_Integer:
+                return f"_powi({b}, {int(ex)})"
+            if ex == sympy.Rational(1, 2):
+                return f"({b}).sqrt()"
+            if ex == sympy.Rational(-1, 2):
+                return f"({b}).rsqrt()"
+            return f"_powr({b}, {self(ex)})"
+        if isinstance(e, sympy.Function) and type(e).__name__ in ALLOWED_FUNCTIONS and len(e.args) == 1:
+            return f"({self(e.args[0])}).{ALLOWED_FUNCTIONS[type(e).__name__]}()"
+        allowed = ", ".join(sorted(ALLOWED_FUNCTIONS)) + ", sqrt, powers, + - * /"
+        raise ExpressionError(
+            f"{self.where}: the rigorous enclosure cannot evaluate {type(e).__name__} (in {e}); "
+            f"it supports {allowed}. Rewrite the reference with these functions or use the float "
+            f"estimate (ThrustMargin.rho_k) only."
+        )
+
+
+def compile_arb(exprs: Sequence[sympy.Expr], t: sympy.Symbol, *, where: str = "reference") -> Callable[[Any], tuple[Any, ...]]:
+    """Compile sympy expressions in ``t`` into ``F(x) -> tuple of arb`` (common subexpressions shared).
+
+    Parameters
+    ----------
+    exprs : sequence of sympy.Expr
+        Expressions in the single symbol ``t``.
+    t : sympy.Symbol
+        The time symbol.
+    where : str, optional
+        Named in error messages.
+
+    Raises
+    ------
+    ExpressionError
+        For a node outside the whitelist (see :data:`ALLOWED_FUNCTIONS`) or another free symbol.
+    """
+    exprs = [sympy.sympify(e) for e in exprs]
+    replacements, reduced = sympy.cse(exprs, symbols=sympy.numbered_symbols("_x"), optimizations=None)
+    names: dict[sympy.Symbol, str] = {}
+    emit = _Emitter(t, names, where)
+    lines = ["def _F(t):"]
+    for i, (sym, sub) in enumerate(replacements):
+        code = emit(sub)
+        names[sym] = f"x{i}"
+        lines.append(f"    x{i} = {code}")
+    outs = [emit(e) for e in reduced]
+    lines.append("    return (" + ", ".join(outs) + ("," if len(outs) == 1 else "") + ")")
+    namespace: dict[str, Any] = {"_powi": _powi, "_powr": _powr, **emit.constants}
+    exec(compile("\n".join(lines), f"<mpccert arb {where}>", "exec"), namespace)  # noqa: S102 - our own generated source
+    return namespace["_F"]
+
+
+# ------------------------------------------------------------------ the thrust in balls
+class ThrustBalls:
+    r"""Ball evaluations of :math:`\bar T` and :math:`\bar T'` for a reference with a symbolic thrust.
+
+    Uses ``thrust_vector_expr`` (:math:`\bar f`, with :math:`\bar T = \|\bar f\|` and
+    :math:`\bar T' = \bar f\cdot\dot{\bar f}/\bar T`) when the reference has it, else ``thrust_expr``
+    and its derivative.  The time symbol is ``reference.time_symbol`` (else the free symbol of the
+    expression).
+    """
+
+    def __init__(self, reference: Any) -> None:
+        vec = getattr(reference, "thrust_vector_expr", None)
+        scalar = getattr(reference, "thrust_expr", None)
+        if vec is None and scalar is None:
+            raise ExpressionError(
+                f"the rigorous enclosure needs the reference's symbolic thrust (thrust_vector_expr or "
+                f"thrust_expr, as on FlatReference); {type(reference).__name__} has neither. Use a "
+                f"FlatReference, or only the float estimate ThrustMargin.rho_k."
+            )
+        comps = [sympy.sympify(e) for e in (vec if vec is not None else [scalar])]
+        t = getattr(reference, "time_symbol", None)
+        if t is None:
+            free = set().union(*(c.free_symbols for c in comps))
+            t = next(iter(free)) if len(free) == 1 else sympy.Symbol("t", real=True)
+        self.vector = vec is not None
+        rates = [sympy.diff(c, t) for c in comps]
+        self.values = compile_arb(comps, t, where="thrust")
+        self.full = compile_arb(comps + rates, t, where="thrust and its rate")
+        self.m = len(comps)
+        self.evaluations = 0
+
+    def norm(self, f: Sequence[Any]) -> Any:
+        if not self.vector:
+            return f[0]
+        return _sqrt_nonneg(sum((_powi(x, 2) for x in f[1:]), _powi(f[0], 2)))
+
+    def at(self, x: Any) -> Any:
+        """:math:`\\bar T` on the ball ``x`` (natural extension)."""
+        self.evaluations += 1
+        return self.norm(self.values(x))
+
+    def with_rate(self, x: Any) -> tuple[Any, Any]:
+        """:math:`(\\bar T(x), \\bar T'(x))` on the ball ``x`` (natural extensions)."""
+        self.evaluations += 1
+        out = self.full(x)
+        f, fd = out[: self.m], out[self.m :]
+        T = self.norm(f)
+        if not self.vector:
+            return T, fd[0]
+        dot = f[0] * fd[0]
+        for a, b in zip(f[1:], fd[1:]):
+            dot = dot + a * b
+        return T, dot / T
+
+
+# ------------------------------------------------------------------ branch and bound
+def enclose_interval_minima(
+    reference: Any,
+    *,
+    T_max: float,
+    delta: float,
+    h: float,
+    n: int,
+    starts: Sequence[FloatArray],
+    rtol: float,
+    budget: int = BUDGET_PER_INTERVAL,
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_], int, float]:
+    r"""Lower and upper bounds of :math:`\min_{[jh, (j+1)h]}\rho` for ``j < n``.
+
+    Parameters
+    ----------
+    reference
+        With a symbolic thrust (see :class:`ThrustBalls`).
+    T_max, delta, h : float
+        As in :class:`~mpccert.margin.ThrustMargin`; the intervals are the exact
+        :math:`[jh, (j+1)h]` of the float ``h``.
+    n : int
+        Number of intervals.
+    starts : sequence of (n,) arrays
+        Float times per interval at which :math:`\rho` is evaluated first (the float
+        minimisers); times outside the exact interval are skipped.
+    rtol : float
+        Stop an interval when ``upper - lower <= rtol * max(1, |upper|)``.
+    budget : int, optional
+        Ball evaluations per interval before it is given up (``converged`` False).
+
+    Returns
+    -------
+    lower, upper, converged, evaluations, seconds
+    """
+    flint = _flint()
+    arb = flint.arb
+    t_start = time.perf_counter()
+    lower = np.empty(n)
+    upper = np.empty(n)
+    converged = np.zeros(n, dtype=bool)
+    with flint.ctx.workprec(PRECISION):
+        balls = ThrustBalls(reference)
+        Tm, dl = arb(T_max), arb(delta)
+        H = arb(h)
+
+        def rho_up(T: Any) -> float:
+            return min(up(T - dl), up(Tm - T))
+
+        def rho_down(R: Any) -> float:
+            return min(down(R - dl), down(Tm - R))
+
+        ends = [H * j for j in range(n + 1)]          # balls around the exact j*h
+        T_ends = [balls.at(e) for e in ends]
+        for j in range(n):
+            used0 = balls.evaluations
+            A, B = ends[j], ends[j + 1]
+            TA, TB = T_ends[j], T_ends[j + 1]
+            U = min(rho_up(TA), rho_up(TB))
+            for s in starts:
+                p = float(s[j])
+                if math.isfinite(p) and A < p < B:   # certainly inside the exact interval
+                    U = min(U, rho_up(balls.at(arb(p))))
+            # leaves: (a, b, T(a), T(b)) with a, b balls (exact floats inside the interval)
+            leaves = [(A, B, TA, TB)]
+            settled = math.inf
+            while leaves:
+                evaluated = []
+                for a, b, Ta, Tb in leaves:
+                    X = a.union(b)
+                    T_X, dT_X = balls.with_rate(X)
+                    c = arb(0.5 * (float(a.mid()) + float(b.mid())))
+                    Tc = balls.at(c)
+                    U = min(U, rho_up(Tc))
+                    if dT_X > 0 or dT_X < 0:
+                        R = Ta.union(Tb)               # monotone on X: the range lies between the ends
+                    else:
+                        R = Tc + dT_X * (X - c)        # mean-value form
+                    if T_X.is_finite():
+                        R = R.intersection(T_X) if R.is_finite() and R.overlaps(T_X) else T_X
+                    evaluated.append((rho_down(R), a, b, Ta, Tb, c, Tc))
+                tol = rtol * max(1.0, abs(U))
+                leaves = []
+                for L, a, b, Ta, Tb, c, Tc in evaluated:
+                    if L >= U - tol:
+                        settled = min(settled, L)
+                    elif not (a < c < b) or balls.evaluations - used0 + 2 * (len(leaves) + 2) > budget:
+                        settled = min(settled, L)      # cannot split further in floats / budget spent
+                    else:
+                        leaves += [(a, c, Ta, Tc), (c, b, Tc, Tb)]
+            lower[j] = settled
+            upper[j] = U
+            converged[j] = U - settled <= rtol * max(1.0, abs(U))
+    return lower, upper, converged, balls.evaluations, time.perf_counter() - t_start

@@ -242,13 +242,32 @@ def compile_arb(exprs: Sequence[sympy.Expr], t: sympy.Symbol, *, where: str = "r
 
 
 # ------------------------------------------------------------------ the thrust in balls
-class ThrustBalls:
-    r"""Ball evaluations of :math:`\bar T` and :math:`\bar T'` for a reference with a symbolic thrust.
+def _sqr(x: Any) -> Any:
+    """``x**2``, tight also for a ball containing 0."""
+    if x > 0 or x < 0:
+        return x * x
+    if not x.is_finite():
+        return x
+    m = x.abs_upper()
+    return type(x)(0).union(m * m)
 
-    Uses ``thrust_vector_expr`` (:math:`\bar f`, with :math:`\bar T = \|\bar f\|` and
-    :math:`\bar T' = \bar f\cdot\dot{\bar f}/\bar T`) when the reference has it, else ``thrust_expr``
-    and its derivative.  The time symbol is ``reference.time_symbol`` (else the free symbol of the
-    expression).
+
+def _dot(a: Sequence[Any], b: Sequence[Any]) -> Any:
+    out = a[0] * b[0]
+    for x, y in zip(a[1:], b[1:]):
+        out = out + x * y
+    return out
+
+
+class ThrustBalls:
+    r"""Ball evaluations of :math:`\bar T`, :math:`\bar T'` and :math:`\bar T''` for a symbolic thrust.
+
+    Uses ``thrust_vector_expr`` (:math:`\bar f`) when the reference has it:
+    :math:`\bar T = \|\bar f\|`, :math:`\bar T' = \bar f\cdot\dot{\bar f}/\bar T`,
+    :math:`\bar T'' = (\|\dot{\bar f}\|^2 + \bar f\cdot\ddot{\bar f} - \bar T'^2)/\bar T`;
+    else ``thrust_expr`` and its derivatives.  The time symbol is ``reference.time_symbol``
+    (else the single free symbol of the expressions).  ``evaluations`` counts the calls of the
+    compiled functions.
     """
 
     def __init__(self, reference: Any) -> None:
@@ -266,34 +285,91 @@ class ThrustBalls:
             free = set().union(*(c.free_symbols for c in comps))
             t = next(iter(free)) if len(free) == 1 else sympy.Symbol("t", real=True)
         self.vector = vec is not None
-        rates = [sympy.diff(c, t) for c in comps]
-        self.values = compile_arb(comps, t, where="thrust")
-        self.full = compile_arb(comps + rates, t, where="thrust and its rate")
+        d1 = [sympy.diff(c, t) for c in comps]
+        d2 = [sympy.diff(c, t) for c in d1]
+        self._f0 = compile_arb(comps, t, where="thrust")
+        self._f1 = compile_arb(comps + d1, t, where="thrust and its rate")
+        self._f2 = compile_arb(comps + d1 + d2, t, where="thrust and its first two derivatives")
         self.m = len(comps)
         self.evaluations = 0
 
-    def norm(self, f: Sequence[Any]) -> Any:
+    def _norm(self, f: Sequence[Any]) -> Any:
         if not self.vector:
             return f[0]
-        return _sqrt_nonneg(sum((_powi(x, 2) for x in f[1:]), _powi(f[0], 2)))
+        sq = _sqr(f[0])
+        for x in f[1:]:
+            sq = sq + _sqr(x)
+        return _sqrt_nonneg(sq)
 
-    def at(self, x: Any) -> Any:
-        """:math:`\\bar T` on the ball ``x`` (natural extension)."""
+    def value(self, x: Any) -> Any:
+        """:math:`\\bar T` on the ball ``x``."""
         self.evaluations += 1
-        return self.norm(self.values(x))
+        return self._norm(self._f0(x))
 
-    def with_rate(self, x: Any) -> tuple[Any, Any]:
-        """:math:`(\\bar T(x), \\bar T'(x))` on the ball ``x`` (natural extensions)."""
+    def first(self, x: Any) -> tuple[Any, Any]:
+        """:math:`(\\bar T, \\bar T')` on the ball ``x``."""
         self.evaluations += 1
-        out = self.full(x)
-        f, fd = out[: self.m], out[self.m :]
-        T = self.norm(f)
+        out = self._f1(x)
+        m = self.m
+        T = self._norm(out[:m])
         if not self.vector:
-            return T, fd[0]
-        dot = f[0] * fd[0]
-        for a, b in zip(f[1:], fd[1:]):
-            dot = dot + a * b
-        return T, dot / T
+            return T, out[1]
+        return T, _dot(out[:m], out[m:]) / T
+
+    def second(self, x: Any) -> tuple[Any, Any, Any]:
+        """:math:`(\\bar T, \\bar T', \\bar T'')` on the ball ``x``."""
+        self.evaluations += 1
+        out = self._f2(x)
+        m = self.m
+        if not self.vector:
+            return out[0], out[1], out[2]
+        f, fd, fdd = out[:m], out[m : 2 * m], out[2 * m :]
+        T = self._norm(f)
+        dT = _dot(f, fd) / T
+        d2T = (_dot(fd, fd) + _dot(f, fdd) - _sqr(dT)) / T
+        return T, dT, d2T
+
+
+def _meet(x: Any, y: Any) -> Any:
+    """The intersection of two enclosures of the same quantity (either one when the other is not finite)."""
+    if not y.is_finite():
+        return x
+    if not x.is_finite():
+        return y
+    return x.intersection(y) if x.overlaps(y) else x  # disjoint only through a bug: keep the first
+
+
+def leaf_bounds(balls: ThrustBalls, a: Any, b: Any, Ta: Any, Tb: Any) -> tuple[float, float, Any, Any, Any]:
+    r"""Float bounds ``(T_lo, T_hi)`` with :math:`T_{lo} \le \bar T \le T_{hi}` on ``X = [a, b]``.
+
+    ``a, b`` are balls (their hull is ``X``), ``Ta, Tb`` enclosures of :math:`\bar T` there.  With
+    ``c`` the midpoint, :math:`\bar T'(X) \subset \bar T'(c) + \bar T''(X)(X - c)`; if that excludes
+    0, :math:`\bar T` is monotone and its range lies between ``Ta`` and ``Tb``.  Otherwise the range
+    is the intersection of the natural extension, the mean-value form and the second-order form
+    :math:`\bar T(c) + \bar T'(c)(X-c) + \tfrac12\bar T''(X)(X-c)^2`, sharpened by the vertex of the
+    Taylor quadratic when :math:`\bar T''(X)` has one sign (:math:`\bar T \ge \bar T(c) -
+    \bar T'(c)^2/(2\min \bar T''(X))` if :math:`\min\bar T''(X) > 0`, and the mirror image).
+    Also returns ``c``, :math:`\bar T(c)` and whether the monotone form applied.
+    """
+    arb = type(Ta)
+    X = a.union(b)
+    c = arb(0.5 * (float(a.mid()) + float(b.mid())))
+    T_X, dT_X, d2T_X = balls.second(X)
+    Tc, dTc = balls.first(c)
+    Xc = X - c
+    D = _meet(dTc + d2T_X * Xc, dT_X)
+    if D > 0 or D < 0:
+        lo_end, hi_end = (Ta, Tb) if D > 0 else (Tb, Ta)
+        return down(lo_end), up(hi_end), c, Tc, True
+    R = _meet(_meet(Tc + dTc * Xc + d2T_X * _sqr(Xc) / 2, Tc + D * Xc), T_X)
+    T_lo, T_hi = down(R), up(R)
+    if d2T_X.is_finite() and dTc.is_finite():
+        lo2, hi2 = d2T_X.lower(), d2T_X.upper()
+        if lo2 > 0:
+            T_lo = max(T_lo, down(Tc - _sqr(dTc) / (2 * lo2)))
+        if hi2 < 0:
+            T_hi = min(T_hi, up(Tc - _sqr(dTc) / (2 * hi2)))
+    return T_lo, T_hi, c, Tc, False
 
 
 # ------------------------------------------------------------------ branch and bound
@@ -321,7 +397,7 @@ def enclose_interval_minima(
         Number of intervals.
     starts : sequence of (n,) arrays
         Float times per interval at which :math:`\rho` is evaluated first (the float
-        minimisers); times outside the exact interval are skipped.
+        minimisers); times not certainly inside the exact interval are skipped.
     rtol : float
         Stop an interval when ``upper - lower <= rtol * max(1, |upper|)``.
     budget : int, optional
@@ -345,11 +421,11 @@ def enclose_interval_minima(
         def rho_up(T: Any) -> float:
             return min(up(T - dl), up(Tm - T))
 
-        def rho_down(R: Any) -> float:
-            return min(down(R - dl), down(Tm - R))
+        def rho_low(T_lo: float, T_hi: float) -> float:
+            return min(down(arb(T_lo) - dl), down(Tm - arb(T_hi)))
 
         ends = [H * j for j in range(n + 1)]          # balls around the exact j*h
-        T_ends = [balls.at(e) for e in ends]
+        T_ends = [balls.value(e) for e in ends]
         for j in range(n):
             used0 = balls.evaluations
             A, B = ends[j], ends[j + 1]
@@ -358,32 +434,23 @@ def enclose_interval_minima(
             for s in starts:
                 p = float(s[j])
                 if math.isfinite(p) and A < p < B:   # certainly inside the exact interval
-                    U = min(U, rho_up(balls.at(arb(p))))
-            # leaves: (a, b, T(a), T(b)) with a, b balls (exact floats inside the interval)
+                    U = min(U, rho_up(balls.value(arb(p))))
+            # breadth-first bisection of the leaves (a, b, T(a), T(b)), a and b balls
             leaves = [(A, B, TA, TB)]
             settled = math.inf
             while leaves:
                 evaluated = []
                 for a, b, Ta, Tb in leaves:
-                    X = a.union(b)
-                    T_X, dT_X = balls.with_rate(X)
-                    c = arb(0.5 * (float(a.mid()) + float(b.mid())))
-                    Tc = balls.at(c)
-                    U = min(U, rho_up(Tc))
-                    if dT_X > 0 or dT_X < 0:
-                        R = Ta.union(Tb)               # monotone on X: the range lies between the ends
-                    else:
-                        R = Tc + dT_X * (X - c)        # mean-value form
-                    if T_X.is_finite():
-                        R = R.intersection(T_X) if R.is_finite() and R.overlaps(T_X) else T_X
-                    evaluated.append((rho_down(R), a, b, Ta, Tb, c, Tc))
+                    T_lo, T_hi, c, Tc, _ = leaf_bounds(balls, a, b, Ta, Tb)
+                    inside = bool(a < c < b)
+                    if inside:
+                        U = min(U, rho_up(Tc))
+                    evaluated.append((rho_low(T_lo, T_hi), a, b, Ta, Tb, c, Tc, inside))
                 tol = rtol * max(1.0, abs(U))
                 leaves = []
-                for L, a, b, Ta, Tb, c, Tc in evaluated:
-                    if L >= U - tol:
-                        settled = min(settled, L)
-                    elif not (a < c < b) or balls.evaluations - used0 + 2 * (len(leaves) + 2) > budget:
-                        settled = min(settled, L)      # cannot split further in floats / budget spent
+                for L, a, b, Ta, Tb, c, Tc, inside in evaluated:
+                    if L >= U - tol or not inside or balls.evaluations - used0 + 2 * (len(leaves) + 2) > budget:
+                        settled = min(settled, L)      # done, or cannot split in floats, or budget spent
                     else:
                         leaves += [(a, c, Ta, Tc), (c, b, Tc, Tb)]
             lower[j] = settled

@@ -148,7 +148,7 @@ class RhoEnclosure:
 
     @property
     def min_lower(self) -> float:
-        """``min(lower)``: a proved lower bound of :math:`\min_t\rho(t)` over the whole run plus horizon."""
+        r"""``min(lower)``: a proved lower bound of :math:`\min_t\rho(t)` over the whole run plus horizon."""
         return float(np.min(self.lower))
 
     @property

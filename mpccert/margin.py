@@ -182,8 +182,8 @@ class ThrustMargin:
         Dense samples of :math:`\rho` per interval (endpoints included)
         before the minimum is refined; default 32.
     xtol : float, optional
-        Absolute time tolerance of the bounded scalar refinement, as a
-        fraction of ``h``; default 1e-10.
+        Time tolerance of the golden-section refinement, as a fraction of
+        ``h``; default 1e-10.
 
     Raises
     ------
@@ -193,15 +193,27 @@ class ThrustMargin:
 
     Notes
     -----
-    Each :math:`\rho(j)` is the minimum over the closed interval: every
-    local minimum of the dense samples (endpoints included) is refined by
-    bounded scalar minimisation
-    (``scipy.optimize.minimize_scalar(method="bounded")``) on the bracket
-    around it, and the smallest value found is kept.  Endpoint values alone
-    would overstate :math:`\rho_{i|k}` wherever :math:`\bar T` has an
-    extremum inside the interval.  A dip of :math:`\rho` narrower than the
-    sample spacing ``h / (samples_per_interval - 1)`` can still be missed:
-    raise ``samples_per_interval`` for references with features that fast.
+    Each :math:`\rho(j)` is the minimum over the closed interval.  Since
+    :math:`\min_I \rho = \min(\min_I \bar T - \delta,\ T_{\max} - \max_I \bar T)`,
+    the smallest and the largest :math:`\bar T` of every interval are found
+    (so the kink of the ``min`` needs no special case), from dense samples
+    (``samples_per_interval`` per interval, endpoints included) refined, all
+    intervals at once, by a vectorised golden-section search to ``xtol * h``
+    on every sub-interval between samples that brackets an interior
+    extremum.  For a :class:`~mpccert.reference.FlatReference` the brackets
+    come from the analytic :math:`\dot{\bar T} = \bar f\cdot\dot{\bar f}/\bar T`
+    at the samples: a sub-interval where :math:`\dot{\bar T}` changes sign,
+    or where it points into the sub-interval against the sample values;
+    for a reference that only gives ``thrust(t)``, every sample that is a
+    local extremum of the samples and strictly beyond one neighbour
+    brackets its two sub-intervals.  A flat :math:`\rho` (hover) brackets
+    nothing and costs no refinement.
+
+    :attr:`rho_k` is a floating-point *estimate*: a dip of :math:`\rho`
+    narrower than the sample spacing ``h / (samples_per_interval - 1)`` can
+    still be missed (raise ``samples_per_interval`` for such references).
+    :meth:`enclosure` cannot miss it: it proves, in ball arithmetic, a lower
+    and an upper bound of every :math:`\rho(j)` (see :class:`RhoEnclosure`).
     """
 
     def __init__(
@@ -420,15 +432,16 @@ class ThrustMargin:
         lo_T, lo_t = np.empty(n), np.empty(n)
         hi_T, hi_t = np.empty(n), np.empty(n)
         frac = np.linspace(0.0, 1.0, S)
-        rate = _thrust_rate_function(self._reference)
+        sample = _thrust_and_rate_function(self._reference)
         per_chunk = max(1, _CHUNK_POINTS // S)
         for start in range(0, n, per_chunk):
             stop = min(n, start + per_chunk)
             grid = self._h * (np.arange(start, stop)[:, None] + frac[None, :])
             flat = grid.ravel()
-            T = self._thrust(flat).reshape(grid.shape)
+            T_flat, dT_flat = sample(flat)
+            T = T_flat.reshape(grid.shape)
             self._check_feasible(flat, np.minimum(T - self._delta, self._T_max - T).ravel())
-            dT = None if rate is None else rate(flat, T.ravel()).reshape(grid.shape)
+            dT = None if dT_flat is None else dT_flat.reshape(grid.shape)
             # one refinement pass for both extrema: minimise +T and -T over the candidate brackets
             brackets_lo = _candidate_brackets(grid, T, dT)
             brackets_hi = _candidate_brackets(grid, -T, None if dT is None else -dT)
@@ -494,26 +507,44 @@ _CHUNK_POINTS = 1 << 17
 _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
 
 
-def _thrust_rate_function(reference: Any) -> Any:
-    r"""``rate(t, T) -> dT/dt`` from the reference's thrust vector and its rate, or None.
+def _thrust_and_rate_function(reference: Any) -> Any:
+    r"""``sample(t) -> (T_bar(t), dT_bar/dt or None)`` for the dense samples of :class:`ThrustMargin`.
 
     :math:`\dot{\bar T} = \bar f\cdot\dot{\bar f}/\bar T` with :math:`\bar f = g z_G - D\bar v - \bar a`
-    and :math:`\dot{\bar f} = -D\bar a - \dddot{\bar p}` (``thrust_vector`` and ``thrust_vector_rate`` of
-    :class:`~mpccert.reference.FlatReference`).  A reference that gives only ``thrust(t)`` gets None:
-    its brackets are then chosen from the sample values alone.
+    and :math:`\dot{\bar f} = -D\bar a - \dddot{\bar p}`.  A
+    :class:`~mpccert.reference.FlatReference` gives :math:`\bar v, \bar a, \dddot{\bar p}` once each
+    (the thrust is then computed exactly as :meth:`~mpccert.reference.FlatReference.thrust` does); another
+    reference with ``thrust_vector`` and ``thrust_vector_rate`` uses those; a reference that gives only
+    ``thrust(t)`` gets no derivative: its brackets are then chosen from the sample values alone.
     """
+    from .reference import FlatReference
+
+    if isinstance(reference, FlatReference):
+        drag, g = reference.drag, reference.g
+
+        def flat(t: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+            v, a, jerk = (reference.derivative(k, t) for k in (1, 2, 3))
+            f = -drag * v - a
+            f[:, 2] += g
+            T = np.linalg.norm(f, axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return T, np.einsum("ij,ij->i", f, -drag * a - jerk) / T
+
+        return flat
+    thrust = reference.thrust
     vec = getattr(reference, "thrust_vector", None)
     vec_rate = getattr(reference, "thrust_vector_rate", None)
-    if not (callable(vec) and callable(vec_rate)):
-        return None
 
-    def rate(t: FloatArray, T: FloatArray) -> FloatArray:
+    def generic(t: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+        T = np.asarray(thrust(t), dtype=np.float64).reshape(t.shape)
+        if not (callable(vec) and callable(vec_rate)):
+            return T, None
         f = np.asarray(vec(t), dtype=np.float64)
         fd = np.asarray(vec_rate(t), dtype=np.float64)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.einsum("ij,ij->i", f, fd) / T
+            return T, np.einsum("ij,ij->i", f, fd) / T
 
-    return rate
+    return generic
 
 
 def _candidate_brackets(

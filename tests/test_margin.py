@@ -451,3 +451,127 @@ def test_hgamma_grid_matches_pointwise_condition():
         grid.largest_gamma(0.07)
     with pytest.raises(InvalidParameterError, match="gamma_values"):
         hgamma_grid(ref, T_max=45.21, delta=1.0, duration=5.0, horizon=5, h_values=[0.05], gamma_values=[-1.0])
+
+
+# ------------------------------------------- the vectorised float mode against the old loop
+def _old_rho_k(margin, samples_per_interval=32, xtol=1e-10):
+    """The previous algorithm, kept here as the reference: one bounded scalar minimisation
+    (scipy's ``minimize_scalar``) per local minimum of the samples of rho, endpoints included."""
+    import scipy.optimize
+
+    S, h = samples_per_interval, margin.h
+    n = margin.steps + margin.horizon
+    grid = h * (np.arange(n)[:, None] + np.linspace(0.0, 1.0, S)[None, :])
+    values = margin.rho(grid.ravel()).reshape(grid.shape)
+    idx = np.argmin(values, axis=1)
+    rho_k = values[np.arange(n), idx].copy()
+    padded = np.pad(values, ((0, 0), (1, 1)), constant_values=np.inf)
+    local = (values <= padded[:, :-2]) & (values <= padded[:, 2:])
+    for j, i in zip(*np.nonzero(local)):
+        lo, hi = grid[j, max(i - 1, 0)], grid[j, min(i + 1, S - 1)]
+        res = scipy.optimize.minimize_scalar(
+            lambda s: float(margin.rho(s)[0]), bounds=(lo, hi), method="bounded", options={"xatol": xtol * h}
+        )
+        rho_k[j] = min(rho_k[j], float(res.fun))
+    return rho_k
+
+
+def _agree_with_old(margin):
+    old = _old_rho_k(margin)
+    new = margin.rho_k
+    np.testing.assert_allclose(new, old, rtol=1e-12, atol=0)
+    # both are values of rho at points of the interval: the smaller one is the better minimum,
+    # and the new one is never worse than the old by more than float noise
+    assert np.all(new <= old + 1e-13 * np.abs(old))
+
+
+def test_vectorised_minima_agree_with_the_old_loop_on_the_paper_trajectory():
+    """The first 3 s of the paper run (the whole run, 2.5 s of the old loop alone, is the slow test below)."""
+    _agree_with_old(ThrustMargin(FlatReference.paper(), 45.21, 1.0, 0.05, duration=3.0, horizon=20))
+
+
+@pytest.mark.slow
+def test_vectorised_minima_agree_with_the_old_loop_on_the_paper_run(paper_margin):
+    _agree_with_old(paper_margin)
+
+
+def test_derivative_brackets_and_value_brackets_agree():
+    """A FlatReference (brackets from dT/dt) and the same thrust behind a thrust-only wrapper."""
+    ref = FlatReference(["cos(3*t)", "0.5*sin(5*t)", "-10 + sin(2*t)"], drag=(0.26, 0.28, 0.42))
+
+    class ThrustOnly:
+        def thrust(self, t):
+            return ref.thrust(t)
+
+    for T_max, delta in ((40.0, 1.0), (2.0 * 12.0, 1.0)):  # the second puts the kink inside the run
+        a = ThrustMargin(ref, T_max, delta, 0.05, duration=3.0, horizon=5)
+        b = ThrustMargin(ThrustOnly(), T_max, delta, 0.05, duration=3.0, horizon=5)
+        np.testing.assert_allclose(a.rho_k, b.rho_k, rtol=1e-12, atol=0)
+
+
+class _CountingFlat(FlatReference):
+    """A FlatReference that counts the times at which its derivatives are evaluated."""
+
+    __slots__ = ()
+    counts: dict[int, int] = {}
+
+    def derivative(self, order, t):
+        out = super().derivative(order, t)
+        _CountingFlat.counts[id(self)] = _CountingFlat.counts.get(id(self), 0) + out.shape[0]
+        return out
+
+    def thrust(self, t):
+        out = super().thrust(t)
+        _CountingFlat.counts[id(self)] = _CountingFlat.counts.get(id(self), 0) + out.shape[0]
+        return out
+
+
+def test_hover_costs_no_more_than_the_paper_trajectory():
+    """Issue 10 item 4: a constant rho used to count every sample as a local minimum."""
+    drag = (0.26, 0.28, 0.42)
+    hover = _CountingFlat(["0", "0", "-10"], drag=drag)
+    paper = _CountingFlat(["2*cos(4*t)", "2*sin(4*t)", "-10 + 2*sin(2*t)"], "0.2*t", drag=drag)
+    mh = ThrustMargin(hover, 45.21, 1.0, 0.05, duration=25.0, horizon=20)
+    mp = ThrustMargin(paper, 45.21, 1.0, 0.05, duration=25.0, horizon=20)
+    n_hover, n_paper = _CountingFlat.counts[id(hover)], _CountingFlat.counts[id(paper)]
+    # the dense samples (3 derivatives at 520 * 32 points) and nothing else for hover
+    assert n_hover == 3 * 520 * 32
+    assert n_hover <= n_paper
+    np.testing.assert_array_equal(mh.rho_k, np.full(520, min(9.81 - 1.0, 45.21 - 9.81)))
+    assert mp.rho_k.min() > 0
+
+
+def test_flat_stretches_bracket_nothing():
+    from mpccert.margin import _candidate_brackets
+
+    grid = np.linspace(0.0, 1.0, 8)[None, :].repeat(3, axis=0)
+    flat = np.full_like(grid, 5.0)
+    for dF in (np.zeros_like(grid), None):
+        rows, a, b = _candidate_brackets(grid, flat, dF)
+        assert rows.size == a.size == b.size == 0
+    # a minimum at 0.55, between samples 3 (3/7) and 4 (4/7); with the derivative: exactly [3, 4]
+    F = (grid - 0.55) ** 2
+    rows, a, b = _candidate_brackets(grid, F, 2.0 * (grid - 0.55))
+    np.testing.assert_array_equal(rows, [0, 1, 2])
+    np.testing.assert_array_equal(a, grid[:, 3])
+    np.testing.assert_array_equal(b, grid[:, 4])
+    # without it: the two sub-intervals around the smallest sample (4), i.e. [3, 5]
+    rows, a, b = _candidate_brackets(grid, F, None)
+    np.testing.assert_array_equal(rows, [0, 1, 2])
+    np.testing.assert_array_equal(a, grid[:, 3])
+    np.testing.assert_array_equal(b, grid[:, 5])
+    # a monotone F: with the derivative nothing (its minimum is the endpoint sample); without it
+    # the samples cannot exclude a dip next to the smallest one, so [0, 1] is refined
+    assert _candidate_brackets(grid, grid.copy(), np.ones_like(grid))[0].size == 0
+    rows, a, b = _candidate_brackets(grid, grid.copy(), None)
+    np.testing.assert_array_equal(a, grid[:, 0])
+    np.testing.assert_array_equal(b, grid[:, 1])
+
+
+def test_long_run_float_mode_is_vectorised():
+    """One hour of the paper trajectory: bounded memory (chunks) and the same minima as short runs."""
+    ref = FlatReference.paper()
+    long = ThrustMargin(ref, 45.21, 1.0, 0.05, duration=400.0, horizon=20)
+    short = ThrustMargin(ref, 45.21, 1.0, 0.05, duration=25.0, horizon=20)
+    np.testing.assert_array_equal(long.rho_k[: short.rho_k.size], short.rho_k)
+    assert long.rho_k.size == 8020

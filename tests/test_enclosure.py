@@ -292,7 +292,7 @@ def test_enclosure_against_brute_force_trig_and_polynomials(ref, h, upper_branch
     if upper_branch:
         T_max, delta = float(T.max()) + 2.0, 0.5
     else:
-        T_max, delta = float(T.max()) + 30.0, float(T.min()) - 2.0
+        T_max, delta = float(T.max()) + 30.0, max(0.0, float(T.min()) - 2.0)
     m = ThrustMargin(ref, T_max, delta, h, duration=0.6, horizon=4)
     e = m.enclosure()
     assert e.all_converged

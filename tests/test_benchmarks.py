@@ -70,3 +70,59 @@ def test_casadi_rows_skipped_without_casadi(bench, monkeypatch, capsys):
     rows = json.loads(captured.out)
     assert [r["backend"] for r in rows] == ["fast"]
     assert "casadi is not installed" in captured.err
+
+
+# --------------------------------------------------------------------------- certify_speed.py
+CERTIFY_SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "certify_speed.py"
+
+
+@pytest.fixture(scope="module")
+def certify_bench():
+    spec = importlib.util.spec_from_file_location("certify_speed_bench", CERTIFY_SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    try:
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        sys.modules.pop(spec.name, None)
+
+
+def test_certify_speed_tiny_run(certify_bench, tmp_path, capsys):
+    out = tmp_path / "certify_speed.json"
+    status = certify_bench.main(["--durations", "1", "--no-hover", "--output", str(out), "--json", "--quiet"])
+    assert status == 0
+    rows = json.loads(capsys.readouterr().out)
+    saved = json.loads(out.read_text())
+    assert saved["rows"] == rows and "python-flint" in saved["environment"]
+    assert [r["method"] for r in rows] == ["old", "float", "rigorous"]
+    for r in rows:
+        assert r["case"] == "1 s" and r["intervals"] == 20 + 20
+        assert r["total_cpu_s"] >= r["margin_cpu_s"] >= 0 and r["total_wall_s"] > 0
+        # the new float mode reproduces the old algorithm's minima
+        assert r["max_rel_vs_old"] <= 1e-12 and r["new_below_old"]
+    rig = rows[2]
+    assert rig["converged"] == rig["intervals"] and rig["float_inside"]
+    assert rig["evaluations"] > 0 and rig["max_width"] <= 1e-9 * 20
+    assert rig["rho_min_lower"] <= rows[1]["rho_min"] + 1e-11 <= rig["rho_min_upper"] + 2e-11
+
+
+def test_certify_speed_table_and_targets(certify_bench):
+    rows = [
+        {"case": "paper", "method": "float", "total_cpu_s": 0.1, "margin_cpu_s": 0.05, "intervals": 520},
+        {"case": "paper", "method": "rigorous", "total_cpu_s": 1.0, "enclosure_cpu_s": 11.0, "intervals": 520},
+        {"case": "hover", "method": "float", "total_cpu_s": 0.1, "margin_cpu_s": 0.01, "intervals": 520},
+    ]
+    lines = certify_bench.targets(rows)
+    assert any(l.startswith("  PASS  float paper") for l in lines)
+    assert any(l.startswith("  MISS  rigorous paper") for l in lines)
+    assert any(l.startswith("  PASS  hover") for l in lines)
+    table = certify_bench.format_table(rows)
+    assert "paper" in table and "-" in table.splitlines()[1]
+
+
+def test_certify_speed_rejects_bad_options(certify_bench):
+    for argv in (["--durations", "x"], ["--durations", "-1"], ["--repeat", "0"]):
+        with pytest.raises(SystemExit):
+            certify_bench.main(argv + ["--output", ""])

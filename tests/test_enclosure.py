@@ -49,7 +49,7 @@ def brute_min(ref, T_max, delta, h, j, n=BRUTE):
     return float(np.min(rho)), slope * (h / (n - 1)) / 2.0
 
 
-def check_interval(enc, ref, T_max, delta, h, j, float_rho=None):
+def check_interval(enc, ref, T_max, delta, h, j, float_rho=None, smooth=False):
     lo, hi = float(enc.lower[j]), float(enc.upper[j])
     m, sampling = brute_min(ref, T_max, delta, h, j)
     # lower <= true min <= every sample (+ its float error)
@@ -61,6 +61,8 @@ def check_interval(enc, ref, T_max, delta, h, j, float_rho=None):
     if float_rho is not None:
         # the float estimate is a float value of rho at a point of the interval
         assert lo <= float_rho + FLOAT_ERR
+        if smooth:  # nothing narrower than the samples: the estimate is the minimum, to its xtol
+            assert float_rho <= hi + 1e-9
 
 
 # ------------------------------------------------------------------ ball helpers
@@ -189,7 +191,7 @@ def test_paper_enclosure_contains_float_estimate_and_brute_force(paper_margin, p
     assert np.all(e.lower <= m.rho_k + FLOAT_ERR)
     assert np.all(m.rho_k <= e.upper + FLOAT_ERR)
     for j in (0, 7, 133, 260, m.rho_k.size - 1):
-        check_interval(e, m.reference, 45.21, 1.0, 0.05, j, float(m.rho_k[j]))
+        check_interval(e, m.reference, 45.21, 1.0, 0.05, j, float(m.rho_k[j]), smooth=True)
 
 
 def test_looser_tolerance_costs_fewer_evaluations(paper_margin, paper_enclosure):
@@ -297,7 +299,7 @@ def test_enclosure_against_brute_force_trig_and_polynomials(ref, h, upper_branch
     e = m.enclosure()
     assert e.all_converged
     for j in data.draw(st.lists(st.integers(0, m.rho_k.size - 1), min_size=1, max_size=2, unique=True)):
-        check_interval(e, ref, T_max, delta, h, j, float(m.rho_k[j]))
+        check_interval(e, ref, T_max, delta, h, j, float(m.rho_k[j]), smooth=True)
 
 
 @given(
@@ -327,4 +329,4 @@ def test_kink_where_the_branches_cross_is_enclosed():
     e = m.enclosure()
     assert e.all_converged
     for j in range(m.rho_k.size):
-        check_interval(e, ref, T_max, delta, 0.1, j, float(m.rho_k[j]))
+        check_interval(e, ref, T_max, delta, 0.1, j, float(m.rho_k[j]), smooth=True)

@@ -431,14 +431,18 @@ def enclose_interval_minima(
             A, B = ends[j], ends[j + 1]
             TA, TB = T_ends[j], T_ends[j + 1]
             U = min(rho_up(TA), rho_up(TB))
-            for s in starts:
-                p = float(s[j])
-                if math.isfinite(p) and A < p < B:   # certainly inside the exact interval
-                    U = min(U, rho_up(balls.value(arb(p))))
             # breadth-first bisection of the leaves (a, b, T(a), T(b)), a and b balls
             leaves = [(A, B, TA, TB)]
             settled = math.inf
+            rounds = 0
             while leaves:
+                if rounds == 1:
+                    # the float minimisers, once the whole interval did not settle at once
+                    for s in starts:
+                        p = float(s[j])
+                        if math.isfinite(p) and A < p < B:   # certainly inside the exact interval
+                            U = min(U, rho_up(balls.value(arb(p))))
+                rounds += 1
                 evaluated = []
                 for a, b, Ta, Tb in leaves:
                     T_lo, T_hi, c, Tc, _ = leaf_bounds(balls, a, b, Ta, Tb)

@@ -22,17 +22,17 @@ step :math:`k < K` and every prediction step :math:`i \le N`.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
-import scipy.optimize
 
 from ._validation import as_positive_int, as_scalar
 from .errors import InfeasibleReferenceError, InvalidParameterError
 
-__all__ = ["ThrustMargin", "HGammaCondition", "HGammaGrid", "SupportsThrust", "hgamma_condition", "hgamma_grid"]
+__all__ = ["ThrustMargin", "RhoEnclosure", "HGammaCondition", "HGammaGrid", "SupportsThrust", "hgamma_condition", "hgamma_grid"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -105,6 +105,58 @@ def hgamma_condition(rho_k: Any, h_over_gamma: float) -> HGammaCondition:
     )
 
 
+@dataclass(frozen=True, eq=False)
+class RhoEnclosure:
+    r"""Proved bounds on every interval minimum :math:`\rho(j) = \min_{[t_j, t_{j+1}]}\rho` (eq. R(k)).
+
+    Computed by :meth:`ThrustMargin.enclosure` in ball arithmetic (python-flint ``arb``, outward
+    rounding) from the reference's symbolic thrust, over the exact closed intervals
+    :math:`[jh, (j+1)h]`.  Unlike :attr:`ThrustMargin.rho_k` (a float estimate that a dip narrower
+    than the sample spacing can escape), ``lower`` cannot miss a dip.
+
+    Attributes
+    ----------
+    lower : (K+N,) ndarray
+        Read-only; proved ``lower[j] <= min over [t_j, t_{j+1}] of rho`` (a float rounded down;
+        ``-inf`` where nothing better could be proved).
+    upper : (K+N,) ndarray
+        Read-only; proved ``min over [t_j, t_{j+1}] of rho <= upper[j]`` (a float rounded up: the
+        upper end of the ball :math:`\rho(p)` at the best point ``p`` found in the interval).
+    rtol : float
+        The requested tolerance: ``upper - lower <= rtol * max(1, |upper|)`` where ``converged``.
+    converged : (K+N,) bool ndarray
+        Read-only; where the tolerance was met.  Where it was not (the evaluation budget was
+        spent), ``lower`` is still a valid, looser bound.
+    evaluations : int
+        Ball evaluations of the thrust (or of the thrust and its rate) used.
+    seconds : float
+        Wall time of the computation [s].
+
+    Notes
+    -----
+    A negative ``upper[j]`` proves that :math:`\rho` dips below 0 in interval ``j``: the
+    reference is infeasible there although the sampled estimate may not show it.  The
+    enclosure reports it and does not raise.
+    """
+
+    lower: FloatArray
+    upper: FloatArray
+    rtol: float
+    converged: npt.NDArray[np.bool_]
+    evaluations: int
+    seconds: float
+
+    @property
+    def min_lower(self) -> float:
+        r"""``min(lower)``: a proved lower bound of :math:`\min_t\rho(t)` over the whole run plus horizon."""
+        return float(np.min(self.lower))
+
+    @property
+    def all_converged(self) -> bool:
+        """Whether every interval met the tolerance."""
+        return bool(np.all(self.converged))
+
+
 class ThrustMargin:
     r"""The thrust margin :math:`\rho(t)` of a reference and its interval minima :math:`\rho(k)`.
 
@@ -130,8 +182,8 @@ class ThrustMargin:
         Dense samples of :math:`\rho` per interval (endpoints included)
         before the minimum is refined; default 32.
     xtol : float, optional
-        Absolute time tolerance of the bounded scalar refinement, as a
-        fraction of ``h``; default 1e-10.
+        Time tolerance of the golden-section refinement, as a fraction of
+        ``h``; default 1e-10.
 
     Raises
     ------
@@ -141,15 +193,27 @@ class ThrustMargin:
 
     Notes
     -----
-    Each :math:`\rho(j)` is the minimum over the closed interval: every
-    local minimum of the dense samples (endpoints included) is refined by
-    bounded scalar minimisation
-    (``scipy.optimize.minimize_scalar(method="bounded")``) on the bracket
-    around it, and the smallest value found is kept.  Endpoint values alone
-    would overstate :math:`\rho_{i|k}` wherever :math:`\bar T` has an
-    extremum inside the interval.  A dip of :math:`\rho` narrower than the
-    sample spacing ``h / (samples_per_interval - 1)`` can still be missed:
-    raise ``samples_per_interval`` for references with features that fast.
+    Each :math:`\rho(j)` is the minimum over the closed interval.  Since
+    :math:`\min_I \rho = \min(\min_I \bar T - \delta,\ T_{\max} - \max_I \bar T)`,
+    the smallest and the largest :math:`\bar T` of every interval are found
+    (so the kink of the ``min`` needs no special case), from dense samples
+    (``samples_per_interval`` per interval, endpoints included) refined, all
+    intervals at once, by a vectorised golden-section search to ``xtol * h``
+    on every sub-interval between samples that brackets an interior
+    extremum.  For a :class:`~mpccert.reference.FlatReference` the brackets
+    come from the analytic :math:`\dot{\bar T} = \bar f\cdot\dot{\bar f}/\bar T`
+    at the samples: a sub-interval where :math:`\dot{\bar T}` changes sign,
+    or where it points into the sub-interval against the sample values;
+    for a reference that only gives ``thrust(t)``, every sample that is a
+    local extremum of the samples and strictly beyond one neighbour
+    brackets its two sub-intervals.  A flat :math:`\rho` (hover) brackets
+    nothing and costs no refinement.
+
+    :attr:`rho_k` is a floating-point *estimate*: a dip of :math:`\rho`
+    narrower than the sample spacing ``h / (samples_per_interval - 1)`` can
+    still be missed (raise ``samples_per_interval`` for such references).
+    :meth:`enclosure` cannot miss it: it proves, in ball arithmetic, a lower
+    and an upper bound of every :math:`\rho(j)` (see :class:`RhoEnclosure`).
     """
 
     def __init__(
@@ -192,31 +256,20 @@ class ThrustMargin:
         xtol = as_scalar("xtol", xtol, positive=True)
 
         n = self._steps + self._horizon
-        frac = np.linspace(0.0, 1.0, S)
-        grid = self._h * (np.arange(n)[:, None] + frac[None, :])          # (n, S)
-        values = self.rho(grid.ravel()).reshape(grid.shape)
-        self._check_feasible(grid.ravel(), values.ravel())
-        idx = np.argmin(values, axis=1)
-        rho_k = values[np.arange(n), idx].copy()
-        argmin_t = grid[np.arange(n), idx].copy()
-        # Refine around every local minimum of the samples (endpoints
-        # included), not only the smallest one: a deeper minimum may lie
-        # between two samples next to a shallower sampled one.
-        padded = np.pad(values, ((0, 0), (1, 1)), constant_values=np.inf)
-        local = (values <= padded[:, :-2]) & (values <= padded[:, 2:])
-        objective = lambda s: float(self.rho(s)[0])  # noqa: E731
-        for j, i in zip(*np.nonzero(local)):
-            lo, hi = grid[j, max(i - 1, 0)], grid[j, min(i + 1, S - 1)]
-            res = scipy.optimize.minimize_scalar(
-                objective, bounds=(lo, hi), method="bounded", options={"xatol": xtol * self._h}
-            )
-            if res.fun < rho_k[j]:
-                rho_k[j], argmin_t[j] = float(res.fun), float(res.x)
+        lo_T, lo_t, hi_T, hi_t = self._thrust_extrema(n, S, xtol * self._h)
+        lower = lo_T - self._delta          # branch T_bar - delta, at the smallest T_bar
+        upper = self._T_max - hi_T          # branch T_max - T_bar, at the largest T_bar
+        use_upper = upper < lower
+        rho_k = np.where(use_upper, upper, lower)
+        argmin_t = np.where(use_upper, hi_t, lo_t)
         self._check_feasible(argmin_t, rho_k)
-        rho_k.setflags(write=False)
-        argmin_t.setflags(write=False)
+        for arr in (rho_k, argmin_t, lo_T, lo_t, hi_T, hi_t):
+            arr.setflags(write=False)
         self._rho_k = rho_k
         self._argmin_t = argmin_t
+        # the float extrema of T_bar per interval: starting points of the enclosure
+        self._extrema = (lo_T, lo_t, hi_T, hi_t)
+        self._enclosures: dict[float, Any] = {}
 
     # ------------------------------------------------------------------ API
     @property
@@ -297,7 +350,71 @@ class ThrustMargin:
         other._rho_k = const
         other._argmin_t = at
         other._time_invariant = True
+        other._ti_enclosures = {}
         return other
+
+    def enclosure(self, *, rtol: float = 1e-9) -> RhoEnclosure:
+        r"""Proved lower and upper bounds of every :math:`\rho(j)`, computed once per ``rtol``.
+
+        Each :math:`\rho(j) = \min_{[jh, (j+1)h]}\rho` is enclosed in ball arithmetic from the
+        reference's symbolic thrust (``thrust_vector_expr`` or ``thrust_expr``, as
+        :class:`~mpccert.reference.FlatReference` provides) by adaptive bisection with the
+        mean-value and monotonicity forms of :math:`\bar T`, starting from the float minimisers
+        of :attr:`rho_k`; see :class:`RhoEnclosure` and ``docs/theory.md``.
+
+        For a copy from :meth:`to_time_invariant` every entry is the enclosure of
+        :math:`\min_j \rho(j)`: ``lower = min_j lower_j`` and ``upper = min_j upper_j`` of the
+        time-varying enclosure.
+
+        Parameters
+        ----------
+        rtol : float, optional
+            Target ``upper - lower <= rtol * max(1, |upper|)`` per interval; in (0, 1), default
+            1e-9.  Intervals that cannot meet it within the evaluation budget (4000 ball
+            evaluations each) keep a valid looser ``lower`` and ``converged = False``.
+
+        Returns
+        -------
+        RhoEnclosure
+
+        Raises
+        ------
+        InvalidParameterError
+            If ``rtol`` is not in (0, 1).
+        ExpressionError
+            If the reference has no symbolic thrust, or it uses a function the ball arithmetic
+            does not support (supported: sin cos tan exp log sqrt sinh cosh tanh atan asin acos,
+            powers, + - * /).  A :math:`\rho` that dips to or below 0 is *not* an error: it shows
+            as ``upper <= 0``.
+        """
+        rtol = as_scalar("rtol", rtol, positive=True, fix="rtol is a relative tolerance such as 1e-9.")
+        if not rtol < 1.0:
+            raise InvalidParameterError(f"rtol must be below 1 (a relative tolerance such as 1e-9); got {rtol}.")
+        key = float(rtol)
+        cache = self._enclosures
+        if key not in cache:
+            from ._enclosure import enclose_interval_minima
+
+            _, lo_t, _, hi_t = self._extrema
+            lower, upper, conv, evals, secs = enclose_interval_minima(
+                self._reference, T_max=self._T_max, delta=self._delta, h=self._h,
+                n=self._steps + self._horizon, starts=(lo_t, hi_t), rtol=key,
+            )
+            cache[key] = _readonly_enclosure(lower, upper, key, conv, evals, secs)
+        base = cache[key]
+        if not self.time_invariant:
+            return base
+        ti = self.__dict__.setdefault("_ti_enclosures", {})
+        if key not in ti:
+            t0 = time.perf_counter()
+            lo, hi = float(np.min(base.lower)), float(np.min(base.upper))
+            n = base.lower.size
+            ti[key] = _readonly_enclosure(
+                np.full(n, lo), np.full(n, hi), key,
+                np.full(n, hi - lo <= key * max(1.0, abs(hi))),
+                base.evaluations, base.seconds + time.perf_counter() - t0,
+            )
+        return ti[key]
 
     def hgamma(self, gamma: float) -> HGammaCondition:
         """The h/γ condition (eq. h/gam cons) over every consecutive pair of :attr:`rho_k`."""
@@ -305,6 +422,58 @@ class ThrustMargin:
         return hgamma_condition(self._rho_k, self._h / gamma)
 
     # ------------------------------------------------------------ internal
+    def _thrust_extrema(self, n: int, S: int, xatol: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Smallest and largest :math:`\\bar T` on every interval ``j < n``, with the times they are attained.
+
+        The intervals are processed in chunks of about ``_CHUNK_POINTS`` samples so that memory stays
+        bounded on long runs; the sampled :math:`\\rho` is checked for feasibility chunk by chunk, in time
+        order, so the first infeasible sample is the one reported.
+        """
+        lo_T, lo_t = np.empty(n), np.empty(n)
+        hi_T, hi_t = np.empty(n), np.empty(n)
+        frac = np.linspace(0.0, 1.0, S)
+        sample = _thrust_and_rate_function(self._reference)
+        per_chunk = max(1, _CHUNK_POINTS // S)
+        for start in range(0, n, per_chunk):
+            stop = min(n, start + per_chunk)
+            grid = self._h * (np.arange(start, stop)[:, None] + frac[None, :])
+            flat = grid.ravel()
+            T_flat, dT_flat = sample(flat)
+            T = T_flat.reshape(grid.shape)
+            self._check_feasible(flat, np.minimum(T - self._delta, self._T_max - T).ravel())
+            dT = None if dT_flat is None else dT_flat.reshape(grid.shape)
+            # one refinement pass for both extrema: minimise +T and -T over the candidate brackets
+            brackets_lo = _candidate_brackets(grid, T, dT)
+            brackets_hi = _candidate_brackets(grid, -T, None if dT is None else -dT)
+            rows = np.concatenate([brackets_lo[0], brackets_hi[0]])
+            a = np.concatenate([brackets_lo[1], brackets_hi[1]])
+            b = np.concatenate([brackets_lo[2], brackets_hi[2]])
+            sign = np.concatenate([np.ones(brackets_lo[0].size), -np.ones(brackets_hi[0].size)])
+            x, fx = _golden_section(lambda s: sign * self._thrust(s), a, b, xatol)
+            for which, s, vals in ((0, 1.0, T), (1, -1.0, -T)):
+                i = np.argmin(vals, axis=1)
+                best = vals[np.arange(vals.shape[0]), i].copy()
+                at = grid[np.arange(vals.shape[0]), i].copy()
+                mask = sign == s
+                r, fr, xr = rows[mask], fx[mask], x[mask]
+                # the smallest refined value per row (several brackets may share a row)
+                order = np.lexsort((fr, r))
+                r, fr, xr = r[order], fr[order], xr[order]
+                first = np.ones(r.size, dtype=bool)
+                first[1:] = r[1:] != r[:-1]
+                r, fr, xr = r[first], fr[first], xr[first]
+                better = fr < best[r]
+                best[r[better]] = fr[better]
+                at[r[better]] = xr[better]
+                if which == 0:
+                    lo_T[start:stop], lo_t[start:stop] = best, at
+                else:
+                    hi_T[start:stop], hi_t[start:stop] = -best, at
+        return lo_T, lo_t, hi_T, hi_t
+
+    def _thrust(self, t: FloatArray) -> FloatArray:
+        return np.asarray(self._reference.thrust(t), dtype=np.float64).reshape(t.shape)
+
     def _check_feasible(self, t: FloatArray, rho: FloatArray) -> None:
         bad = np.flatnonzero(~(rho > 0))
         if bad.size == 0:
@@ -323,6 +492,121 @@ class ThrustMargin:
             f"the reference is infeasible: rho(t) = {float(rho[first]):.6g} <= 0 first at "
             f"t = {t0:.6g} s ({which}); {fix}."
         )
+
+
+def _readonly_enclosure(lower: FloatArray, upper: FloatArray, rtol: float, converged: Any, evaluations: int, seconds: float) -> RhoEnclosure:
+    arrays = [np.array(lower, dtype=np.float64), np.array(upper, dtype=np.float64), np.array(converged, dtype=bool)]
+    for arr in arrays:
+        arr.setflags(write=False)
+    return RhoEnclosure(arrays[0], arrays[1], float(rtol), arrays[2], int(evaluations), float(seconds))
+
+
+#: Samples evaluated at once by :class:`ThrustMargin` (bounds the memory of long runs).
+_CHUNK_POINTS = 1 << 17
+#: The golden ratio's reciprocal, the step of the golden-section search.
+_INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+def _thrust_and_rate_function(reference: Any) -> Any:
+    r"""``sample(t) -> (T_bar(t), dT_bar/dt or None)`` for the dense samples of :class:`ThrustMargin`.
+
+    :math:`\dot{\bar T} = \bar f\cdot\dot{\bar f}/\bar T` with :math:`\bar f = g z_G - D\bar v - \bar a`
+    and :math:`\dot{\bar f} = -D\bar a - \dddot{\bar p}`.  A
+    :class:`~mpccert.reference.FlatReference` gives :math:`\bar v, \bar a, \dddot{\bar p}` once each
+    (the thrust is then computed exactly as :meth:`~mpccert.reference.FlatReference.thrust` does); another
+    reference with ``thrust_vector`` and ``thrust_vector_rate`` uses those; a reference that gives only
+    ``thrust(t)`` gets no derivative: its brackets are then chosen from the sample values alone.
+    """
+    from .reference import FlatReference
+
+    if isinstance(reference, FlatReference):
+        drag, g = reference.drag, reference.g
+
+        def flat(t: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+            v, a, jerk = (reference.derivative(k, t) for k in (1, 2, 3))
+            f = -drag * v - a
+            f[:, 2] += g
+            T = np.linalg.norm(f, axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return T, np.einsum("ij,ij->i", f, -drag * a - jerk) / T
+
+        return flat
+    thrust = reference.thrust
+    vec = getattr(reference, "thrust_vector", None)
+    vec_rate = getattr(reference, "thrust_vector_rate", None)
+
+    def generic(t: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+        T = np.asarray(thrust(t), dtype=np.float64).reshape(t.shape)
+        if not (callable(vec) and callable(vec_rate)):
+            return T, None
+        f = np.asarray(vec(t), dtype=np.float64)
+        fd = np.asarray(vec_rate(t), dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return T, np.einsum("ij,ij->i", f, fd) / T
+
+    return generic
+
+
+def _candidate_brackets(
+    grid: FloatArray, F: FloatArray, dF: FloatArray | None
+) -> tuple[npt.NDArray[np.intp], FloatArray, FloatArray]:
+    r"""Brackets ``(row, a, b)`` that hold a local minimum of ``F`` strictly between samples.
+
+    With the derivative, a sub-interval :math:`[a, b]` between neighbouring samples is a bracket when
+    the samples prove an interior minimum: :math:`F'(a) < 0` and (:math:`F'(b) > 0` or
+    :math:`F(b) \ge F(a)`), or :math:`F'(b) > 0` and :math:`F(a) \ge F(b)`.  Without it, every sample
+    that is a local minimum of the samples (endpoints included) and strictly below at least one
+    neighbour brackets the two sub-intervals around it.  A flat stretch (equal samples, zero
+    derivative) brackets nothing: its samples are its minimum.  This is the fix for the hover cliff:
+    a constant :math:`\rho` used to count every sample as a local minimum.
+    """
+    m, S = F.shape
+    if dF is not None:
+        Fa, Fb, da, db = F[:, :-1], F[:, 1:], dF[:, :-1], dF[:, 1:]
+        cand = ((da < 0) & ((db > 0) | (Fb >= Fa))) | ((db > 0) & (Fa >= Fb))
+        rows, cols = np.nonzero(cand)
+        return rows, grid[rows, cols], grid[rows, cols + 1]
+    left = np.full((m, S), np.inf)
+    right = np.full((m, S), np.inf)
+    left[:, 1:], right[:, :-1] = F[:, :-1], F[:, 1:]
+    has_left = np.zeros((m, S), dtype=bool)
+    has_left[:, 1:] = True
+    has_right = np.zeros((m, S), dtype=bool)
+    has_right[:, :-1] = True
+    local = (F <= left) & (F <= right) & ((has_left & (F < left)) | (has_right & (F < right)))
+    rows, cols = np.nonzero(local)
+    lo = np.maximum(cols - 1, 0)
+    hi = np.minimum(cols + 1, S - 1)
+    return rows, grid[rows, lo], grid[rows, hi]
+
+
+def _golden_section(func: Any, a: FloatArray, b: FloatArray, xatol: float) -> tuple[FloatArray, FloatArray]:
+    """Vectorised golden-section search for a local minimum of ``func`` on every ``[a_i, b_i]``.
+
+    ``func`` maps an ``(m,)`` array of times to ``(m,)`` values; one call per iteration evaluates all
+    brackets at once.  Stops when every bracket is narrower than ``xatol``; returns the best point
+    found in each bracket and its value (interior points only: the caller holds the endpoint values).
+    """
+    if a.size == 0:
+        return a.copy(), a.copy()
+    a, b = a.astype(np.float64, copy=True), b.astype(np.float64, copy=True)
+    c = b - _INV_PHI * (b - a)
+    d = a + _INV_PHI * (b - a)
+    fc, fd = func(c), func(d)
+    width = float(np.max(b - a))
+    iterations = max(0, math.ceil(math.log(max(width, xatol) / xatol) / math.log(1.0 / _INV_PHI)))
+    for _ in range(iterations):
+        left = fc < fd                          # the minimum is in [a, d]: drop (d, b]
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+        x = np.where(left, b - _INV_PHI * (b - a), a + _INV_PHI * (b - a))
+        fx = func(x)
+        d, fd, c, fc = (
+            np.where(left, c, x), np.where(left, fc, fx),
+            np.where(left, x, d), np.where(left, fx, fd),
+        )
+    use_c = fc <= fd
+    return np.where(use_c, c, d), np.where(use_c, fc, fd)
 
 
 @dataclass(frozen=True, eq=False)

@@ -141,9 +141,32 @@ def test_unsupported_functions_raise_naming_them(text, name):
         compile_arb([expr], _T)
 
 
+def test_every_function_of_the_expression_language_has_a_ball_form():
+    # The scenario language (mpccert.expressions) and the enclosure compiler accept the same
+    # functions: any reference a user can write can be enclosed.
+    from mpccert.expressions import FUNCTIONS
+
+    for name in FUNCTIONS:
+        ref = FlatReference(["0", "0", f"-10 + 0.1*{name}(0.3 + 0.1*t)"], drag=DRAG)
+        enc = ThrustMargin(ref, 30.0, 1.0, 0.1, duration=0.5, horizon=1).enclosure()
+        assert np.all(enc.lower <= enc.upper), name
+
+
 def test_reference_with_unsupported_function_raises_on_enclosure_only():
-    ref = FlatReference(["0", "0", "-10 + 0.1*t*asinh(t)"], drag=DRAG)  # numpy has it, the whitelist not
-    m = ThrustMargin(ref, 30.0, 1.0, 0.1, duration=0.5, horizon=1)  # the float estimate works
+    # Only a duck-typed reference can carry a function outside the whitelist (FlatReference
+    # rejects it at construction); the float estimate works, the enclosure names the function.
+    import sympy
+
+    t = sympy.Symbol("t", real=True)
+
+    class AsinhThrust:
+        time_symbol = t
+        thrust_expr = 20 + sympy.asinh(t)
+
+        def thrust(self, times):
+            return 20.0 + np.arcsinh(np.asarray(times, dtype=float))
+
+    m = ThrustMargin(AsinhThrust(), 30.0, 1.0, 0.1, duration=0.5, horizon=1)
     with pytest.raises(ExpressionError, match="cannot evaluate asinh"):
         m.enclosure()
 

@@ -11,25 +11,29 @@ ball that contains the exact result for every point of its inputs, so the
 bounds below hold for the real-number :math:`\rho`, not for its
 floating-point evaluation.
 
-For an interval :math:`X = [a, b]`, :math:`\bar T(X)` is enclosed by
+For an interval :math:`X = [a, b]` with midpoint :math:`c`, :math:`\bar T(X)` is
+enclosed (see :func:`leaf_bounds`) by
 
-* the natural extension :math:`\sqrt{\sum_i f_i(X)^2}` (each square tight,
-  also over balls containing 0), intersected with
-* the mean-value form :math:`\bar T(c) + \bar T'(X)\,(X - c)`, :math:`c`
-  the midpoint, :math:`\bar T' = \bar f\cdot\dot{\bar f}/\bar T`, or, when
-  :math:`\bar T'(X)` excludes 0,
-* the monotone form :math:`[\bar T(a), \bar T(b)]` (or reversed).
+* the monotone form :math:`[\bar T(a), \bar T(b)]` (or reversed) when the
+  centred form :math:`\bar T'(c) + \bar T''(X)(X - c)` excludes 0;
+* else the intersection of the natural extension
+  :math:`\sqrt{\sum_i f_i(X)^2}` (each square tight, also over balls
+  containing 0), the mean-value form :math:`\bar T(c) + \bar T'(X)(X - c)` and
+  the second-order form :math:`\bar T(c) + \bar T'(c)(X-c) +
+  \tfrac12\bar T''(X)(X-c)^2`, sharpened by the vertex of that Taylor
+  quadratic when :math:`\bar T''(X)` has one sign.
 
-Since :math:`\rho = \min(\bar T - \delta,\ T_{\max} - \bar T)`, a ball
-:math:`R \ni \bar T(X)` bounds :math:`\min_X \rho \ge \min(\underline R -
-\delta,\ T_{\max} - \overline R)`: there is no kink to handle.  Upper bounds
-are point values: :math:`\min_{[t_j, t_{j+1}]}\rho \le \rho(p)` for every
-point :math:`p` of the interval, and the upper end of the ball
-:math:`\rho(p)` is used, at the float minimisers of :class:`ThrustMargin`
-(the best points found), at the endpoints and at every midpoint the
-bisection evaluates.  A branch-and-bound bisection refines the
-sub-intervals whose lower bound is more than the tolerance below the best
-upper bound, breadth first, until none is left or the budget is spent.
+Since :math:`\rho = \min(\bar T - \delta,\ T_{\max} - \bar T)`, bounds
+:math:`T_{lo} \le \bar T \le T_{hi}` on :math:`X` give
+:math:`\min_X \rho \ge \min(T_{lo} - \delta,\ T_{\max} - T_{hi})`: there is
+no kink to handle.  Upper bounds are point values:
+:math:`\min_{[t_j, t_{j+1}]}\rho \le \rho(p)` for every point :math:`p` of the
+interval, and the upper end of the ball :math:`\rho(p)` is used, at the
+endpoints, at every midpoint the bisection evaluates and at the float
+minimisers of :class:`~mpccert.margin.ThrustMargin` (the best points found).
+A breadth-first branch-and-bound bisection refines the sub-intervals whose
+lower bound is more than the tolerance below the best upper bound, until
+none is left or the budget is spent.
 """
 
 from __future__ import annotations

@@ -28,8 +28,10 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any, Literal
 
 import numpy as np
@@ -60,6 +62,14 @@ FloatArray = npt.NDArray[np.float64]
 Relation = Literal["<", "<=", ">", ">="]
 
 
+Status = Literal["holds", "fails", "proved", "refuted", "undecided"]
+
+
+def _slug(name: str) -> str:
+    """A snake_case key from a check's name (for checks built without an explicit key)."""
+    return "_".join(re.findall(r"[a-z0-9]+", name.lower()))[:60] or "check"
+
+
 @dataclass(frozen=True)
 class Check:
     """One hypothesis or inequality of the paper, evaluated for a design.
@@ -73,12 +83,32 @@ class Check:
     value, bound : float
         The two sides: the check is ``value <relation> bound``.
     relation : {"<", "<=", ">", ">="}
-        Checks that a stored quantity equals its definition compare the
-        relative deviation with a tolerance (``"<="``).
     holds : bool
+        ``status`` is ``"holds"`` (float mode) or ``"proved"`` (rigorous mode).
     margin : float
-        How much room is left, positive when the check holds
-        (``bound - value`` for ``<``/``<=``, ``value - bound`` for ``>``/``>=``).
+        Signed distance to the bound, positive when the inequality holds
+        exactly: ``bound - value`` for ``<``/``<=``, ``value - bound`` for
+        ``>``/``>=``.  A numerical allowance is never folded into it (see
+        ``tolerance``).
+    key : str
+        A stable snake_case identifier (e.g. ``"kappa_gain"``), the same in
+        float and rigorous mode; select checks by it, not by their name.
+    tolerance : float
+        Numerical allowance: the check holds when ``margin >= -tolerance``
+        (``> -tolerance`` for a strict relation).  0 for an exact
+        inequality.  A negative value demands clearance (the PBH margin must
+        exceed round-off).
+    status : {"holds", "fails", "proved", "refuted", "undecided"}
+        Float mode: ``"holds"``/``"fails"``.  Rigorous mode (see
+        :mod:`mpccert.rigorous`): ``"proved"`` when the whole enclosure of the
+        margin satisfies the relation, ``"refuted"`` when none of it does,
+        ``"undecided"`` otherwise.
+    enclosure : (float, float) or None
+        Rigorous mode: an interval ``[lo, hi]`` proved to contain the exact
+        margin.  ``None`` in float mode.
+    reason : str
+        Rigorous mode: why the status is what it is (empty when proved
+        without remark).
     """
 
     name: str
@@ -88,24 +118,46 @@ class Check:
     relation: Relation
     holds: bool
     margin: float
+    key: str = ""
+    tolerance: float = 0.0
+    status: str = ""
+    enclosure: tuple[float, float] | None = None
+    reason: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.key:
+            object.__setattr__(self, "key", _slug(self.name))
+        if not self.status:
+            object.__setattr__(self, "status", "holds" if self.holds else "fails")
 
     @staticmethod
-    def compare(name: str, equation: str, value: float, relation: Relation, bound: float) -> "Check":
-        """Build a check from its two sides and relation."""
-        value, bound = float(value), float(bound)
-        holds = {
-            "<": value < bound,
-            "<=": value <= bound,
-            ">": value > bound,
-            ">=": value >= bound,
-        }[relation]
+    def compare(
+        name: str,
+        equation: str,
+        value: float,
+        relation: Relation,
+        bound: float,
+        *,
+        key: str = "",
+        tolerance: float = 0.0,
+    ) -> "Check":
+        """Build a float-mode check from its two sides, relation and allowance.
+
+        The margin is the signed distance ``bound - value`` (``value - bound``
+        for ``>``/``>=``); the check holds when ``margin >= -tolerance``
+        (strict relations: ``margin > -tolerance``).  A NaN side fails.
+        """
+        value, bound, tolerance = float(value), float(bound), float(tolerance)
         margin = value - bound if relation in (">", ">=") else bound - value
+        strict = relation in ("<", ">")
         # NaN compares False: an undefined quantity is a check that fails.
-        return Check(name, equation, value, bound, relation, bool(holds), float(margin))
+        holds = margin > -tolerance if strict else margin >= -tolerance
+        return Check(name, equation, value, bound, relation, bool(holds), float(margin), key=key, tolerance=tolerance)
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict with keys name, equation, value, bound, relation, holds, margin."""
-        return {
+        """A JSON-ready dict: key, name, equation, value, bound, relation, holds, margin, tolerance, status (and enclosure, reason in rigorous mode)."""
+        d: dict[str, Any] = {
+            "key": self.key,
             "name": self.name,
             "equation": self.equation,
             "value": _num(self.value),
@@ -113,7 +165,13 @@ class Check:
             "relation": self.relation,
             "holds": self.holds,
             "margin": _num(self.margin),
+            "tolerance": _num(self.tolerance),
+            "status": self.status,
         }
+        if self.enclosure is not None:
+            d["enclosure"] = [_num(self.enclosure[0]), _num(self.enclosure[1])]
+            d["reason"] = self.reason
+        return d
 
 
 @dataclass(frozen=True)
@@ -254,6 +312,16 @@ class Certificate:
     tolerances : Tolerances
     timings : dict
         Wall time [s] of each stage.
+    rigorous : bool
+        Built with ``certify(..., rigorous=True)``: every check carries a
+        status ``"proved"``/``"refuted"``/``"undecided"`` and an enclosure
+        of its margin (:mod:`mpccert.rigorous`); :attr:`rho_k` holds the
+        proved lower bounds :math:`\underline\rho(j)` the MPC imposes.
+    rho_k_upper : (K+N,) ndarray or None
+        Rigorous mode: the proved upper bounds :math:`\bar\rho(j)`.
+    proof : RigorousProof or None
+        Rigorous mode: the enclosures behind the checks
+        (:class:`~mpccert.rigorous.RigorousProof`).
     """
 
     model: OuterLoopModel
@@ -284,6 +352,9 @@ class Certificate:
     tolerances: Tolerances
     checks: tuple[Check, ...] = field(default=())
     timings: dict[str, float] = field(default_factory=dict)
+    rigorous: bool = False
+    rho_k_upper: FloatArray | None = None
+    proof: Any = None
 
     # ------------------------------------------------------------ shortcuts
     @property
@@ -303,7 +374,7 @@ class Certificate:
 
     @property
     def holds(self) -> bool:
-        """Every check holds: the design carries the guarantees of Theorem 3."""
+        """Every check holds (rigorous mode: is proved): the design carries the guarantees of Theorem 3."""
         return all(c.holds for c in self.checks)
 
     @property
@@ -342,11 +413,18 @@ class Certificate:
         -------
         tuple of Check
         """
-        checks = _evaluate_checks(self)
+        if self.rigorous:
+            from .rigorous import rigorous_checks
+
+            checks = rigorous_checks(self)[0]
+        else:
+            checks = _evaluate_checks(self)
         failed = [c for c in checks if not c.holds]
         if strict and failed:
             lines = "; ".join(
+                f"{c.name} [{c.equation}]: {c.status}: {c.reason}" if c.enclosure is not None else
                 f"{c.name} [{c.equation}]: {c.value:.6g} {c.relation} {c.bound:.6g} fails by {-c.margin:.3g}"
+                + (f" (tolerance {c.tolerance:g})" if c.tolerance else "")
                 for c in failed
             )
             raise CertificateError(f"{len(failed)} check(s) fail: {lines}")
@@ -505,26 +583,39 @@ def _evaluate_checks(c: Certificate) -> tuple[Check, ...]:
     )
     cmp = Check.compare
     return (
-        cmp("spectral radius of A_d <= 1", "footnote 1 (marginal stability)", ms.spectral_radius, "<=", 1.0 + tol.circle),
-        cmp("unit-circle eigenvalues of A_d semisimple", "footnote 1 (marginal stability)", ms.departure, "<=", tol.normality),
-        cmp("(A_d, B_d) controllable (PBH margin)", "Theorem 1, Theorem 3", ctr.pbh_margin, ">", tol.controllability),
-        cmp("M_c positive definite (lambda_min)", "eq. (Mc)", float(Mc_eig[0]), ">", 0.0),
-        cmp("A_d' M_c A_d - M_c <= 0 (relative lambda_max)", "eq. (Mc)", lyap_c, "<=", tol.lyapunov),
-        cmp("kappa lambda_max(B_d' M_c B_d) < 1", "eq. (kappa)", c.kappa * float(_sym_eig(G)[-1]), "<", 1.0),
-        cmp("K = -kappa B_d' M_c A_d (relative deviation)", "eq. (smallgain)", k_dev, "<=", tol.definition),
-        cmp("A_d + B_d K is Schur (spectral radius)", "eq. (Mq)", cl_radius, "<", 1.0),
-        cmp("M_q positive definite (lambda_min)", "eq. (Mq)", float(Mq_eig[0]), ">", 0.0),
-        cmp("(A_d+B_d K)' M_q (A_d+B_d K) - M_q = -I (relative residual)", "eq. (Mq)", mq_res, "<=", tol.lyapunov),
-        cmp("Q positive definite (lambda_min)", "Theorem 3", float(_sym_eig(c.Q)[0]), ">", 0.0),
-        cmp("R positive definite (lambda_min)", "Theorem 3", float(_sym_eig(c.R)[0]), ">", 0.0),
-        cmp("reference feasible: min_k rho(k) > 0", "eqs. (R(t)), (R(k))", float(np.min(c.rho_k)), ">", 0.0),
-        cmp("h/gamma condition: min_k rho(k+1)/rho(k) > e^{-h/gamma}(1+h/gamma)", "eq. (h/gam cons), Theorem 2", hg.min_ratio, ">", hg.bound),
-        cmp("rho* > 0", "Lemma 4, eq. (R*)", rs.rho_star, ">", 0.0),
-        cmp("stored rho* equals eq. (R*) (relative deviation)", "Lemma 4, eq. (R star bound)", rel(c.bounds.rho_star, rs.rho_star), "<=", tol.definition),
-        cmp("saturation cube inside U'' (gauge of its vertex / rho*)", "Theorem 3 proof, Lemma 4", cube_gauge / rs.rho_star if rs.rho_star > 0 else math.nan, "<=", 1.0 + tol.definition),
-        cmp("L_u u_max > 1", "Theorem 3", c.L_u * c.u_max, ">", 1.0),
-        cmp("lambda equals eq. (lambda eq) (relative deviation)", "eq. (lambda eq)", rel(c.lam, lam_def), "<=", tol.definition),
-        cmp(th_name, "eq. (theta)", c.theta, ">=", th_min),
+        cmp("spectral radius of A_d <= 1", "footnote 1 (marginal stability)", ms.spectral_radius, "<=", 1.0,
+            key="spectral_radius", tolerance=tol.circle),
+        cmp("unit-circle eigenvalues of A_d semisimple (departure from semisimple)", "footnote 1 (marginal stability)",
+            ms.departure, "<=", 0.0, key="unit_semisimple", tolerance=tol.normality),
+        cmp("(A_d, B_d) controllable (PBH margin)", "Theorem 1, Theorem 3", ctr.pbh_margin, ">", 0.0,
+            key="controllable", tolerance=-tol.controllability),
+        cmp("M_c positive definite (lambda_min)", "eq. (Mc)", float(Mc_eig[0]), ">", 0.0, key="mc_positive_definite"),
+        cmp("A_d' M_c A_d - M_c <= 0 (relative lambda_max)", "eq. (Mc)", lyap_c, "<=", 0.0,
+            key="mc_lyapunov", tolerance=tol.lyapunov),
+        cmp("kappa lambda_max(B_d' M_c B_d) < 1", "eq. (kappa)", c.kappa * float(_sym_eig(G)[-1]), "<", 1.0,
+            key="kappa_gain"),
+        cmp("K = -kappa B_d' M_c A_d (relative deviation)", "eq. (smallgain)", k_dev, "<=", 0.0,
+            key="k_definition", tolerance=tol.definition),
+        cmp("A_d + B_d K is Schur (spectral radius)", "eq. (Mq)", cl_radius, "<", 1.0, key="closed_loop_schur"),
+        cmp("M_q positive definite (lambda_min)", "eq. (Mq)", float(Mq_eig[0]), ">", 0.0, key="mq_positive_definite"),
+        cmp("(A_d+B_d K)' M_q (A_d+B_d K) - M_q = -I (relative residual)", "eq. (Mq)", mq_res, "<=", 0.0,
+            key="mq_residual", tolerance=tol.lyapunov),
+        cmp("Q positive definite (lambda_min)", "Theorem 3", float(_sym_eig(c.Q)[0]), ">", 0.0, key="q_positive_definite"),
+        cmp("R positive definite (lambda_min)", "Theorem 3", float(_sym_eig(c.R)[0]), ">", 0.0, key="r_positive_definite"),
+        cmp("reference feasible: min_k rho(k) > 0", "eqs. (R(t)), (R(k))", float(np.min(c.rho_k)), ">", 0.0,
+            key="reference_feasible"),
+        cmp("h/gamma condition: min_k rho(k+1)/rho(k) > e^{-h/gamma}(1+h/gamma)", "eq. (h/gam cons), Theorem 2",
+            hg.min_ratio, ">", hg.bound, key="hgamma"),
+        cmp("rho* > 0", "Lemma 4, eq. (R*)", rs.rho_star, ">", 0.0, key="rho_star_positive"),
+        cmp("stored rho* equals eq. (R*) (relative deviation)", "Lemma 4, eq. (R star bound)",
+            rel(c.bounds.rho_star, rs.rho_star), "<=", 0.0, key="rho_star_definition", tolerance=tol.definition),
+        cmp("saturation cube inside U'' (gauge of its vertex / rho*)", "Theorem 3 proof, Lemma 4",
+            cube_gauge / rs.rho_star if rs.rho_star > 0 else math.nan, "<=", 1.0,
+            key="saturation_cube", tolerance=tol.definition),
+        cmp("L_u u_max > 1", "Theorem 3", c.L_u * c.u_max, ">", 1.0, key="lu_umax"),
+        cmp("lambda equals eq. (lambda eq) (relative deviation)", "eq. (lambda eq)", rel(c.lam, lam_def), "<=", 0.0,
+            key="lambda_definition", tolerance=tol.definition),
+        cmp(th_name, "eq. (theta)", c.theta, ">=", th_min, key="theta"),
     )
 
 
@@ -542,6 +633,7 @@ def certify(
     lu_factor: float = 1.01,
     theta_factor: float = 1.0,
     tolerances: Tolerances | None = None,
+    rigorous: bool = False,
 ) -> Certificate:
     r"""Compute the stability certificate of Theorem 3 for a design.
 
@@ -574,6 +666,14 @@ def certify(
     theta_factor : float, optional
         :math:`\Theta/\Theta_{\min}`; default 1 (eq. theta is non-strict).
     tolerances : Tolerances, optional
+    rigorous : bool, optional
+        Prove every check in ball arithmetic (:mod:`mpccert.rigorous`):
+        statuses ``"proved"``/``"refuted"``/``"undecided"`` with enclosures
+        of the margins.  :math:`\rho(j)` is then taken from
+        ``margin.enclosure()`` (proved bounds); the MPC radii
+        :attr:`Certificate.rho_k` are the lower bounds, :math:`\rho^*` is the
+        lower end of the enclosure of eq. (R*) on them, and :math:`\Theta_{\min}`
+        a proved upper bound of eq. (theta).  Default False.
 
     Returns
     -------
@@ -584,8 +684,53 @@ def certify(
     NotMarginallyStableError, UncontrollableError
         When :math:`M_c` or :math:`M_q` cannot be computed at all.
     InvalidParameterError, DimensionError
-        For bad input.
+        For bad input, or ``rigorous=True`` with a margin that cannot
+        enclose :math:`\rho(j)`.
     """
+    if not isinstance(rigorous, bool):
+        raise InvalidParameterError(f"rigorous must be True or False; got {rigorous!r}.")
+    bounds_arg: tuple[Any, Any] | None = None
+    t_enc = 0.0
+    if rigorous:
+        if not isinstance(margin, ThrustMargin):
+            raise InvalidParameterError(f"margin must be a ThrustMargin; got {type(margin).__name__}.")
+        enclose = getattr(margin, "enclosure", None)
+        if not callable(enclose):
+            raise InvalidParameterError(
+                "rigorous=True needs proved bounds of rho(j) from ThrustMargin.enclosure(), which this "
+                "ThrustMargin does not provide."
+            )
+        t0 = time.perf_counter()
+        enc = enclose()
+        t_enc = time.perf_counter() - t0
+        bounds_arg = (enc.lower, enc.upper)
+    cert = _certify(
+        model, margin, polytope, Q, R, N, Q_layout=Q_layout, mc_method=mc_method,
+        kappa_fraction=kappa_fraction, lu_factor=lu_factor, theta_factor=theta_factor,
+        tolerances=tolerances, rho_bounds=bounds_arg, enclosure_seconds=t_enc,
+    )
+    return cert
+
+
+def _certify(
+    model: OuterLoopModel,
+    margin: ThrustMargin,
+    polytope: Polytope,
+    Q: Any,
+    R: Any,
+    N: int | None = None,
+    *,
+    Q_layout: str = "block",
+    mc_method: Literal["lyapunov", "sdp"] = "lyapunov",
+    kappa_fraction: float = 0.5,
+    lu_factor: float = 1.01,
+    theta_factor: float = 1.0,
+    tolerances: Tolerances | None = None,
+    rho_bounds: tuple[Any, Any] | None = None,
+    enclosure_seconds: float = 0.0,
+    prec: int | None = None,
+) -> Certificate:
+    """:func:`certify`; with ``rho_bounds = (lower, upper)`` the rigorous certificate on those bounds of rho(j)."""
     timings: dict[str, float] = {}
     t_all = time.perf_counter()
     if not isinstance(model, OuterLoopModel):
@@ -639,32 +784,70 @@ def certify(
     sg = small_gain(A, B, mc.M_c, kappa_fraction=kappa_fraction)
     timings["K, M_q"] = time.perf_counter() - t0
 
-    rho_k = np.asarray(margin.rho_k[: margin.steps + N], dtype=np.float64).copy()
-    rho_k.setflags(write=False)
-    bounds = rho_star(rho_k, model.h_over_gamma)
-    hg = hgamma_condition(rho_k, model.h_over_gamma)
+    n_rho = margin.steps + N
     c_half = polytope.cube_halfwidth
-    u_max = bounds.rho_star * c_half
+    rho_up: FloatArray | None = None
+    if rho_bounds is None:
+        rho_k = np.asarray(margin.rho_k[:n_rho], dtype=np.float64).copy()
+        bounds = rho_star(rho_k, model.h_over_gamma)
+        u_max = bounds.rho_star * c_half
+        th_min = theta_bound(Qb, Rm, sg.K)
+        theta = theta_factor * th_min
+    else:
+        from . import rigorous as rig
+
+        prec = rig.DEFAULT_PRECISION if prec is None else int(prec)
+        lower, upper = rig._check_rho(*rho_bounds)
+        if lower.size < n_rho:
+            raise InvalidParameterError(
+                f"the rho enclosure has {lower.size} intervals; the run of {margin.steps} steps with horizon {N} "
+                f"needs {n_rho}."
+            )
+        t0 = time.perf_counter()
+        rho_k = lower[:n_rho].copy()
+        rho_up = upper[:n_rho].copy()
+        rho_up.setflags(write=False)
+        enc = rig.rho_star_enclosure(rho_k, rho_up, model.h, model.gamma, prec=prec)
+        fb = rho_star(rho_k, model.h_over_gamma)
+        # The MPC imposes rho_lower; rho* is the lower end of eq. (R*) on it (Lemma 4 holds for any smaller radius).
+        bounds = RhoStar(
+            rho_tilde_plus_min=enc["tilde"][0], rho_bar_plus_min=enc["bar"][0], rho_min=enc["min"][0],
+            rho_star=enc["imposed"][0], k_tilde=fb.k_tilde, k_bar=fb.k_bar, k_min=fb.k_min, binding=fb.binding,
+        )
+        u_max = rig.saturation_level(bounds.rho_star, polytope.rows, prec=prec)
+        th_min = rig.theta_min_upper(model, mc.M_c, sg.kappa, Qb, Rm, prec=prec)
+        theta = rig.product_upper(theta_factor, th_min, prec=prec)
+        timings["rigorous setup"] = time.perf_counter() - t0
+    rho_k.setflags(write=False)
+    hg = hgamma_condition(rho_k, model.h_over_gamma)
     # With rho* <= 0 (the h/gamma condition fails) there is no saturation
     # level, so L_u and lambda are undefined: NaN, and their checks fail.
     L_u = lu_factor / u_max if u_max > 0 else math.nan
     lam = lambda_value(sg.kappa, L_u, A, B, sg.M_q, mc.M_c) if u_max > 0 else math.nan
-    th_min = theta_bound(Qb, Rm, sg.K)
     for arr in (Qb, Rm):
         arr.setflags(write=False)
 
-    cert = Certificate(
+    contents = dict(
         model=model, polytope=polytope, Q=Qb, R=Rm, horizon=N, M_c=mc.M_c, mc=mc,
         kappa=sg.kappa, kappa_sup=sg.kappa_sup, kappa_fraction=kappa_fraction, K=sg.K,
         M_q=sg.M_q, rho_k=rho_k, bounds=bounds, hgamma=hg, cube_halfwidth=c_half,
-        u_max=u_max, L_u=L_u, lu_factor=lu_factor, lam=lam, theta=theta_factor * th_min,
+        u_max=u_max, L_u=L_u, lu_factor=lu_factor, lam=lam, theta=theta,
         theta_min=th_min, theta_factor=theta_factor, marginal=ms, controllable=ctr,
         tolerances=tol,
     )
+    view = SimpleNamespace(**contents, A_d=A, B_d=B, rho_k_upper=rho_up)
     t0 = time.perf_counter()
-    checks = _evaluate_checks(cert)
+    proof = None
+    if rho_bounds is None:
+        checks = _evaluate_checks(view)  # type: ignore[arg-type]
+    else:
+        from .rigorous import rigorous_checks
+
+        checks, proof = rigorous_checks(view, prec=prec)  # type: ignore[arg-type]
+        timings["rho enclosure"] = enclosure_seconds
     timings["checks"] = time.perf_counter() - t0
-    timings["total"] = time.perf_counter() - t_all
-    object.__setattr__(cert, "checks", checks)
-    object.__setattr__(cert, "timings", timings)
-    return cert
+    timings["total"] = time.perf_counter() - t_all + enclosure_seconds
+    return Certificate(
+        **contents, checks=checks, timings=timings, rigorous=rho_bounds is not None,
+        rho_k_upper=rho_up, proof=proof,
+    )

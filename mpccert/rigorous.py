@@ -1,0 +1,953 @@
+r"""Rigorous proofs of the certificate's checks, in ball arithmetic (python-flint's Arb).
+
+:func:`~mpccert.certificate.certify` with ``rigorous=True`` replaces every
+float comparison of the certificate by a proof: each check gets a rigorous
+enclosure ``[lo, hi]`` of its margin (the signed distance to its bound) and a
+status ``"proved"`` (the whole enclosure satisfies the relation),
+``"refuted"`` (none of it does) or ``"undecided"`` (the enclosure straddles
+the bound).  Arb's balls are rounded outward, so an enclosure contains the
+exact value of the quantity for the exact reals the inputs stand for (the
+floats ``h``, ``gamma``, ``drag``, the stored matrices ``M_c``, ``M_q``,
+``K``, ``Q``, ``R``, the scalars ``kappa``, ``L_u``, ``lam``, ``theta``, and
+the proved bounds of :math:`\rho(j)`).
+
+What is proved, and about which matrices (docs/theory.md, section
+"Rigorous certificate", and docs/paper-notes.md, notes 33-37):
+
+* :math:`A_d = e^{A h}`, :math:`B_d = \int_0^h e^{As}\,ds\,B` are enclosed by
+  ``arb_mat.exp`` of the augmented matrix built in ball arithmetic from
+  ``h``, ``gamma`` and ``drag`` (the float ``model.A_d`` differs from them by
+  round-off).
+* Marginal stability from the structure, in exact rational arithmetic
+  (``fmpq``): :math:`A` is upper triangular per axis in the order
+  ``[p v a_d eta]``, so the eigenvalues of :math:`A_d` are exactly
+  :math:`e^{h\,\mathrm{diag}(A)} = (1, e^{-d_ih}, e^{-h/\gamma}, e^{-h/\gamma})`;
+  :math:`A E_p = 0` and :math:`LA = 0` with the position unit vectors
+  :math:`E_p` (12x3) and the left null rows :math:`L` (3x12, per axis
+  :math:`w = [1, 1/d, \gamma/d, \gamma/d]`), hence :math:`A_dE_p = E_p`,
+  :math:`LA_d = L`, :math:`LE_p = I`: the eigenvalue 1 is semisimple.
+* Eq. (Mc) is proved for :math:`\hat M_c = L^\top M_1 L + P^\top M_c P`
+  (:math:`M_1 = E_p^\top M_cE_p`, :math:`P = I - E_pL`), not for the float
+  :math:`M_c`: since :math:`PA_d = A_dP` and :math:`LA_d = L`,
+  :math:`A_d^\top\hat M_cA_d - \hat M_c = P^\top(A_d^\top M_cA_d - M_c)P`,
+  exactly zero on :math:`E_p` and negative definite on
+  :math:`\mathrm{im}\,P = \ker L` when
+  :math:`V^\top(M_c - A_d^\top M_cA_d)V \succ 0` for the exact basis
+  :math:`V = P[:, 3{:}12]` (proved by a ball Cholesky factorisation).  The
+  distance :math:`\|M_c - \hat M_c\|_2` is enclosed and reported (the MPC
+  uses the float :math:`M_c`).
+* Eqs. (kappa), (smallgain), (Mq), (lambda eq), (theta) are evaluated with
+  :math:`\hat M_c` and the exact :math:`\hat K = -\kappa B_d^\top\hat M_cA_d`;
+  :math:`A_d + B_d\hat K` is Schur by the Lyapunov certificate
+  :math:`M_q - (A_d+B_d\hat K)^\top M_q(A_d+B_d\hat K) \succ 0` (float
+  :math:`M_q`, verified in balls); the exact solution :math:`\hat M_q` of eq.
+  (Mq) lies within :math:`\|E\|\,\|M_q\|/(1-\|E\|)` of :math:`M_q`, with
+  :math:`E` the enclosed residual, and :math:`\lambda` is enclosed with it.
+* Eigenvalue bounds: :math:`\lambda_{\min}(S) \ge \mu` is proved by a ball
+  Cholesky factorisation of :math:`S - \mu I` (every symmetric matrix in the
+  balls is then positive definite); :math:`\lambda_{\min}(S) \le` the Rayleigh
+  quotient of a float eigenvector, evaluated in balls.
+* The thrust margin: the MPC imposes the proved lower bounds
+  :math:`\underline\rho(j)`; Lemma 4 is evaluated on them and the
+  certificate's :math:`\rho^*` is the lower end of that enclosure.  The h/γ
+  condition at ``k`` is proved when :math:`\underline\rho(k+1) >
+  c\,\bar\rho(k)` and refuted when :math:`\bar\rho(k+1) < c\,\underline\rho(k)`,
+  :math:`c = e^{-h/\gamma}(1+h/\gamma)` enclosed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any, Iterator, Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["RigorousProof", "DEFAULT_PRECISION", "plant_enclosure", "rho_star_enclosure", "rigorous_checks"]
+
+FloatArray = npt.NDArray[np.float64]
+
+DEFAULT_PRECISION = 128
+"""Working precision [bits] of the ball arithmetic (Arb's ``ctx.prec``).
+
+128 bits make the enclosures of the paper's quantities about 1e-30 wide, so
+that a check is undecided only when its margin is that close to zero (or
+when the enclosure of :math:`\\rho(j)` is wide).  At 53 bits the enclosures
+are as wide as the round-off of a careful float computation.
+"""
+
+
+def _flint() -> Any:
+    try:
+        import flint
+    except ImportError as exc:  # pragma: no cover - python-flint is a dependency
+        raise ImportError(
+            "the rigorous certificate needs python-flint (pip install python-flint)."
+        ) from exc
+    return flint
+
+
+@contextmanager
+def _precision(bits: int) -> Iterator[None]:
+    flint = _flint()
+    old = flint.ctx.prec
+    flint.ctx.prec = int(bits)
+    try:
+        yield
+    finally:
+        flint.ctx.prec = old
+
+
+# ------------------------------------------------------------------ helpers
+
+
+def _lo(x: Any) -> float:
+    """The largest float certainly <= every point of the ball ``x`` (-inf if unbounded)."""
+    arb = _flint().arb
+    if not x.is_finite():
+        return -math.inf
+    f = float(x.lower())
+    while not arb(f) <= x:
+        f = math.nextafter(f, -math.inf)
+    return f
+
+
+def _hi(x: Any) -> float:
+    """The smallest float certainly >= every point of the ball ``x`` (+inf if unbounded)."""
+    arb = _flint().arb
+    if not x.is_finite():
+        return math.inf
+    f = float(x.upper())
+    while not arb(f) >= x:
+        f = math.nextafter(f, math.inf)
+    return f
+
+
+def _iv(lo: float, hi: float) -> Any:
+    """A ball containing the interval [lo, hi] (an unbounded one if either end is not finite)."""
+    arb = _flint().arb
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return arb("nan")
+    return arb(lo).union(arb(hi))
+
+
+def _am(X: Any) -> Any:
+    """An ``arb_mat`` with the exact values of a float matrix."""
+    flint = _flint()
+    X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+    return flint.arb_mat([[flint.arb(float(v)) for v in row] for row in X])
+
+
+def _mid(M: Any) -> FloatArray:
+    return np.array([[float(M[i, j].mid()) for j in range(M.ncols())] for i in range(M.nrows())])
+
+
+def _max_rad(M: Any) -> float:
+    return max(float(M[i, j].rad()) for i in range(M.nrows()) for j in range(M.ncols()))
+
+
+def _eye(n: int) -> Any:
+    flint = _flint()
+    M = flint.arb_mat(n, n)
+    for i in range(n):
+        M[i, i] = 1
+    return M
+
+
+def _fro(M: Any) -> Any:
+    """Frobenius norm of a ball matrix (a ball)."""
+    arb = _flint().arb
+    s = arb(0)
+    for i in range(M.nrows()):
+        for j in range(M.ncols()):
+            s += M[i, j] ** 2
+    return s.sqrt()
+
+
+def _max_abs_lower(M: Any) -> float:
+    """A lower bound of the largest absolute entry, hence of the 2-norm."""
+    return max(max(_lo(abs(M[i, j])), 0.0) for i in range(M.nrows()) for j in range(M.ncols()))
+
+
+def _is_pd(S: Any) -> bool:
+    """True only if every symmetric matrix in the balls of ``S`` is positive definite.
+
+    A Cholesky factorisation in ball arithmetic on the lower triangle (the
+    exact matrix is symmetric, so the ``(i, j)`` and ``(j, i)`` balls both
+    contain its entry and are intersected); every pivot must be certainly
+    positive.  Exact arithmetic on any matrix in the balls runs inside the
+    balls, so its pivots are positive too.
+    """
+    n = S.nrows()
+    a = [[None] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i + 1):
+            x, y = S[i, j], S[j, i]
+            a[i][j] = x.intersection(y) if x.overlaps(y) else x
+            if not x.overlaps(y):
+                return False  # not the enclosure of a symmetric matrix
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        s = a[j][j]
+        for k in range(j):
+            s = s - L[j][k] * L[j][k]
+        if not s > 0:
+            return False
+        d = s.sqrt()
+        L[j][j] = d
+        for i in range(j + 1, n):
+            t = a[i][j]
+            for k in range(j):
+                t = t - L[i][k] * L[j][k]
+            L[i][j] = t / d
+    return True
+
+
+def _sym_mid(S: Any) -> FloatArray:
+    m = _mid(S)
+    return 0.5 * (m + m.T)
+
+
+def _lmin(S: Any) -> tuple[float, float]:
+    r"""A rigorous enclosure ``(lo, hi)`` of :math:`\lambda_{\min}` of the symmetric matrix in the balls ``S``.
+
+    ``hi`` is the Rayleigh quotient of the float eigenvector (in balls);
+    ``lo`` is the largest trial shift :math:`\mu` below the float eigenvalue
+    for which :math:`S - \mu I` is proved positive definite (-inf if none is).
+    """
+    arb = _flint().arb
+    n = S.nrows()
+    m = _sym_mid(S)
+    if not np.all(np.isfinite(m)):
+        return -math.inf, math.inf
+    w, U = np.linalg.eigh(m)
+    lam, v = float(w[0]), U[:, 0]
+    va = _am(v.reshape(-1, 1))
+    rq = (va.transpose() * S * va)[0, 0] / (va.transpose() * va)[0, 0]
+    hi = _hi(rq)
+    scale = max(float(np.max(np.abs(w))), np.finfo(float).tiny)
+    trials = [lam - r * scale for r in (1e-14, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-2)]
+    if lam > 0:
+        trials += [lam * (1 - 1e-6), lam * 0.5, 0.0]
+    trials = sorted({t for t in trials if t <= hi}, reverse=True)
+    eye = _eye(n)
+    for mu in trials:
+        if _is_pd(S - eye * arb(mu)):
+            return float(mu), hi
+    return -math.inf, hi
+
+
+def _lmax(S: Any) -> tuple[float, float]:
+    lo, hi = _lmin(-S)
+    return -hi, -lo
+
+
+def _fmpq(x: float) -> Any:
+    return _flint().fmpq(*Fraction(float(x)).as_integer_ratio())
+
+
+# ------------------------------------------------------------------ the plant
+
+
+def _exact_generator(model: Any) -> tuple[Any, Any]:
+    """The continuous-time A (12x12) and B (12x3) in exact rationals (``fmpq_mat``)."""
+    flint = _flint()
+    n, m = 12, 3
+    A = flint.fmpq_mat(n, n)
+    B = flint.fmpq_mat(n, m)
+    inv_g = 1 / _fmpq(model.gamma)
+    for i in range(3):
+        A[i, 3 + i] = 1
+        A[3 + i, 3 + i] = -_fmpq(model.drag[i])
+        A[3 + i, 6 + i] = 1
+        A[6 + i, 6 + i] = -inv_g
+        A[6 + i, 9 + i] = inv_g
+        A[9 + i, 9 + i] = -inv_g
+        B[9 + i, i] = inv_g
+    return A, B
+
+
+def _exact_left_rows(model: Any) -> Any:
+    """L (3x12): per axis w = [1, 1/d, gamma/d, gamma/d] on [p v a_d eta], exact."""
+    flint = _flint()
+    L = flint.fmpq_mat(3, 12)
+    g = _fmpq(model.gamma)
+    for i in range(3):
+        d = _fmpq(model.drag[i])
+        L[i, i] = 1
+        L[i, 3 + i] = 1 / d
+        L[i, 6 + i] = g / d
+        L[i, 9 + i] = g / d
+    return L
+
+
+def _q_to_arb(M: Any) -> Any:
+    flint = _flint()
+    return flint.arb_mat([[flint.arb(M[i, j]) for j in range(M.ncols())] for i in range(M.nrows())])
+
+
+def plant_enclosure(model: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[Any, Any]:
+    r"""Ball enclosures of :math:`A_d` and :math:`B_d` of an :class:`~mpccert.model.OuterLoopModel`.
+
+    ``arb_mat.exp`` of :math:`\begin{bmatrix}A & B\\0 & 0\end{bmatrix}h`,
+    built in ball arithmetic from ``model.h``, ``model.gamma`` and
+    ``model.drag`` (the exact reals these floats denote).
+
+    Returns
+    -------
+    A_d, B_d : flint.arb_mat
+        (12, 12) and (12, 3), valid at the precision ``prec``.
+    """
+    flint = _flint()
+    with _precision(prec):
+        Aq, Bq = _exact_generator(model)
+        aug = flint.arb_mat(15, 15)
+        h = flint.arb(float(model.h))
+        for i in range(12):
+            for j in range(12):
+                if Aq[i, j] != 0:
+                    aug[i, j] = flint.arb(Aq[i, j]) * h
+            for j in range(3):
+                if Bq[i, j] != 0:
+                    aug[i, 12 + j] = flint.arb(Bq[i, j]) * h
+        phi = aug.exp()
+        A = flint.arb_mat([[phi[i, j] for j in range(12)] for i in range(12)])
+        B = flint.arb_mat([[phi[i, 12 + j] for j in range(3)] for i in range(12)])
+    return A, B
+
+
+# ------------------------------------------------------------------ the proof record
+
+
+@dataclass(frozen=True, eq=False)
+class RigorousProof:
+    r"""What the rigorous certificate proved, with the enclosures behind its checks.
+
+    Every pair is a rigorous enclosure ``(lo, hi)``.
+
+    Attributes
+    ----------
+    precision : int
+        Working precision [bits].
+    structure : str
+        The exact structural facts used (empty if one of them failed).
+    A_d_radius : float
+        Largest radius of the enclosure of :math:`A_d`.
+    A_d_float_deviation : float
+        Largest :math:`|A_{d,\text{float}} - \mathrm{mid}|` (round-off of
+        ``scipy.linalg.expm``).
+    M_c_hat : (12, 12) ndarray
+        Midpoints of the enclosure of the proved matrix :math:`\hat M_c`.
+    M_c_distance : (float, float)
+        :math:`\|M_c - \hat M_c\|_2`.
+    stable_part : (float, float)
+        :math:`\lambda_{\min}(V^\top(M_c - A_d^\top M_cA_d)V)` (> 0: the
+        strict decrease of :math:`\hat M_c` off the unit directions).
+    stable_radius : (float, float)
+        Spectral radius of :math:`A_d` on :math:`\ker L` (exact:
+        :math:`\max(e^{-d_ih}, e^{-h/\gamma})`).
+    kappa_lambda : (float, float)
+        :math:`\kappa\lambda_{\max}(B_d^\top\hat M_cB_d)`.
+    closed_loop_radius : (float, float)
+        Spectral radius of :math:`A_d + B_d\hat K`.
+    M_q_hat_distance : float
+        Upper bound of :math:`\|\hat M_q - M_q\|_2`, :math:`\hat M_q` the
+        exact solution of eq. (Mq).
+    lam : (float, float)
+        :math:`\lambda` of eq. (lambda eq) for the exact matrices.
+    theta_min : (float, float)
+        The lower bound of :math:`\Theta` in eq. (theta).
+    rho_star_imposed : (float, float)
+        Eq. (R*) on the imposed radii :math:`\underline\rho(j)`.
+    rho_star_true : (float, float)
+        Eq. (R*) on the true :math:`\rho(j)`, by interval arithmetic on
+        :math:`[\underline\rho(j), \bar\rho(j)]`.
+    hgamma_margin : (float, float)
+        :math:`\min_k \rho(k+1)/\rho(k) - e^{-h/\gamma}(1+h/\gamma)`.
+    hgamma_bound : (float, float)
+        :math:`e^{-h/\gamma}(1+h/\gamma)`.
+    hgamma_undecided, hgamma_refuted : tuple of int
+        The ``k`` at which the h/γ condition is undecided / refuted.
+    seconds : dict
+        Wall time [s] of the matrix part and of the thrust-margin part.
+    """
+
+    precision: int
+    structure: str
+    A_d_radius: float
+    A_d_float_deviation: float
+    M_c_hat: FloatArray
+    M_c_distance: tuple[float, float]
+    stable_part: tuple[float, float]
+    stable_radius: tuple[float, float]
+    kappa_lambda: tuple[float, float]
+    closed_loop_radius: tuple[float, float]
+    M_q_hat_distance: float
+    lam: tuple[float, float]
+    theta_min: tuple[float, float]
+    rho_star_imposed: tuple[float, float]
+    rho_star_true: tuple[float, float]
+    hgamma_margin: tuple[float, float]
+    hgamma_bound: tuple[float, float]
+    hgamma_undecided: tuple[int, ...]
+    hgamma_refuted: tuple[int, ...]
+    seconds: dict[str, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: every enclosure as ``[lo, hi]`` (``M_c_hat`` left out; it is in ``M_c`` up to ``M_c_distance``)."""
+        out: dict[str, Any] = {}
+        for k, v in self.__dict__.items():
+            if k == "M_c_hat":
+                continue
+            out[k] = list(v) if isinstance(v, tuple) else v
+        return out
+
+
+# ------------------------------------------------------------------ rho
+
+
+def _check_rho(lower: Any, upper: Any) -> tuple[FloatArray, FloatArray]:
+    from .errors import InvalidParameterError
+
+    lo = np.asarray(lower, dtype=np.float64)
+    hi = np.asarray(upper, dtype=np.float64)
+    if lo.ndim != 1 or lo.shape != hi.shape or lo.size < 2:
+        raise InvalidParameterError(
+            f"rho_lower and rho_upper must be 1-D arrays of the same length >= 2; got shapes {lo.shape} and {hi.shape}."
+        )
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise InvalidParameterError("rho_lower and rho_upper must be finite.")
+    bad = np.flatnonzero(lo > hi)
+    if bad.size:
+        j = int(bad[0])
+        raise InvalidParameterError(
+            f"rho_lower must not exceed rho_upper; at j = {j}: {lo[j]!r} > {hi[j]!r}."
+        )
+    return lo, hi
+
+
+def _coefficient_balls(h_over_gamma_num: Any) -> tuple[Any, Any, Any, Any]:
+    """(alpha, alpha + beta, 1 - alpha, 1 - alpha - beta) as balls for the exact r = h/gamma."""
+    r = h_over_gamma_num
+    alpha = (-r).exp()
+    ab = alpha * (1 + r)
+    return alpha, ab, -((-r).expm1()), 1 - ab
+
+
+def _r_ball(model_h: float, model_gamma: float) -> Any:
+    arb = _flint().arb
+    return arb(float(model_h)) / arb(float(model_gamma))
+
+
+def rho_star_enclosure(
+    rho_lower: Any, rho_upper: Any, h: float, gamma: float, *, prec: int = DEFAULT_PRECISION
+) -> dict[str, tuple[float, float]]:
+    r"""Lemma 4, eq. (R*), rigorously: on the imposed radii and on the true :math:`\rho(j)`.
+
+    Parameters
+    ----------
+    rho_lower, rho_upper : (n,) array_like
+        Proved bounds :math:`\underline\rho(j) \le \rho(j) \le \bar\rho(j)`.
+    h, gamma : float
+        Sampling period and filter time constant (the exact reals of these floats).
+
+    Returns
+    -------
+    dict
+        ``"imposed"``: enclosure of eq. (R*) evaluated on
+        :math:`\underline\rho`; ``"true"``: enclosure of eq. (R*) on every
+        sequence between the bounds (in particular the true one); and the
+        three terms of eq. (R star bound) on :math:`\underline\rho`
+        (``"tilde"``, ``"bar"``, ``"min"``).
+    """
+    arb = _flint().arb
+    lo, hi = _check_rho(rho_lower, rho_upper)
+    with _precision(prec):
+        alpha, ab, one_a, one_ab = _coefficient_balls(_r_ball(h, gamma))
+        L = [arb(float(v)) for v in lo]
+        U = [arb(float(v)) for v in hi]
+
+        def enclose_min(balls: Sequence[Any]) -> tuple[float, float]:
+            return min(_lo(x) for x in balls), min(_hi(x) for x in balls)
+
+        # imposed: the sequence rho_lower itself
+        imp_t = [(L[k + 1] - ab * L[k]) / one_ab for k in range(len(L) - 1)]
+        imp_b = [(L[k + 1] - alpha * L[k]) / one_a for k in range(len(L) - 1)]
+        tilde, bar, mn = enclose_min(imp_t), enclose_min(imp_b), enclose_min(L)
+        imposed = (min(tilde[0], bar[0], mn[0]), min(tilde[1], bar[1], mn[1]))
+        # true: each term is increasing in rho(k+1) and decreasing in rho(k)
+        lo_t = [(L[k + 1] - ab * U[k]) / one_ab for k in range(len(L) - 1)]
+        hi_t = [(U[k + 1] - ab * L[k]) / one_ab for k in range(len(L) - 1)]
+        lo_b = [(L[k + 1] - alpha * U[k]) / one_a for k in range(len(L) - 1)]
+        hi_b = [(U[k + 1] - alpha * L[k]) / one_a for k in range(len(L) - 1)]
+        true_lo = min(min(_lo(x) for x in lo_t), min(_lo(x) for x in lo_b), float(np.min(lo)))
+        true_hi = min(min(_hi(x) for x in hi_t), min(_hi(x) for x in hi_b), float(np.min(hi)))
+    return {"imposed": imposed, "true": (true_lo, true_hi), "tilde": tilde, "bar": bar, "min": mn}
+
+
+def _hgamma(lo: FloatArray, hi: FloatArray, h: float, gamma: float) -> dict[str, Any]:
+    """Eq. (h/gam cons) at every k on the enclosure [lo, hi] of rho."""
+    arb = _flint().arb
+    c = (-_r_ball(h, gamma)).exp() * (1 + _r_ball(h, gamma))
+    m_lo, m_hi = math.inf, math.inf
+    undecided, refuted = [], []
+    for k in range(lo.size - 1):
+        nl, nh, cl, ch = arb(float(lo[k + 1])), arb(float(hi[k + 1])), arb(float(lo[k])), arb(float(hi[k]))
+        # proved at k: lower(k+1) > c upper(k); refuted: upper(k+1) < c lower(k)
+        prove = nl - c * ch
+        refute = nh - c * cl
+        if prove > 0:
+            pass
+        elif refute < 0:
+            refuted.append(k)
+        else:
+            undecided.append(k)
+        if lo[k] > 0:
+            r_lo = _lo(nl / ch - c)
+            r_hi = _hi(nh / cl - c)
+        else:  # rho(k) may be <= 0: the ratio is undefined
+            r_lo, r_hi = -math.inf, math.inf
+        m_lo, m_hi = min(m_lo, r_lo), min(m_hi, r_hi)
+    return {
+        "margin": (m_lo, m_hi),
+        "bound": (_lo(c), _hi(c)),
+        "undecided": tuple(undecided),
+        "refuted": tuple(refuted),
+    }
+
+
+# ------------------------------------------------------------------ checks
+
+
+def _status(m_lo: float, m_hi: float, relation: str, tolerance: float) -> str:
+    strict = relation in ("<", ">")
+    t = tolerance
+    if strict:
+        if m_lo > -t:
+            return "proved"
+        if m_hi <= -t:
+            return "refuted"
+    else:
+        if m_lo >= -t:
+            return "proved"
+        if m_hi < -t:
+            return "refuted"
+    return "undecided"
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def _check(
+    key: str,
+    name: str,
+    equation: str,
+    value: tuple[float, float],
+    relation: str,
+    bound: float,
+    *,
+    tolerance: float = 0.0,
+    margin: tuple[float, float] | None = None,
+    note: str = "",
+) -> Any:
+    """A rigorous Check from the enclosure of its value (or of its margin)."""
+    from .certificate import Check
+
+    arb = _flint().arb
+    v_lo, v_hi = value
+    if margin is None:
+        if not (math.isfinite(v_lo) and math.isfinite(v_hi)):
+            margin = (-math.inf, math.inf)
+        elif relation in (">", ">="):
+            margin = (_lo(arb(v_lo) - arb(bound)), _hi(arb(v_hi) - arb(bound)))
+        else:
+            margin = (_lo(arb(bound) - arb(v_hi)), _hi(arb(bound) - arb(v_lo)))
+    m_lo, m_hi = margin
+    status = _status(m_lo, m_hi, relation, tolerance)
+    enc = f"enclosure [{_fmt(m_lo)}, {_fmt(m_hi)}] of the margin"
+    limit = "0" if tolerance == 0 else f"-tolerance = {_fmt(-tolerance)}"
+    if status == "proved":
+        reason = f"{enc} is above {limit}" if relation in ("<", ">") or m_lo > -tolerance else f"{enc} is at least {limit}"
+    elif status == "refuted":
+        reason = f"{enc} is below {limit}"
+    elif not (math.isfinite(m_lo) and math.isfinite(m_hi)):
+        reason = "no finite enclosure could be computed"
+    else:
+        reason = f"{enc} straddles {limit}"
+    if note:
+        reason = f"{reason}; {note}"
+    mid = lambda a, b: 0.5 * (a + b) if math.isfinite(a) and math.isfinite(b) else math.nan  # noqa: E731
+    return Check(
+        name, equation, mid(v_lo, v_hi), float(bound), relation, status == "proved", mid(m_lo, m_hi),  # type: ignore[arg-type]
+        key=key, tolerance=float(tolerance), status=status, enclosure=(m_lo, m_hi), reason=reason,
+    )
+
+
+def _structure(model: Any) -> tuple[bool, str]:
+    """The exact structural facts behind marginal stability (in rational arithmetic)."""
+    flint = _flint()
+    Aq, _ = _exact_generator(model)
+    Lq = _exact_left_rows(model)
+    n = 12
+    facts = []
+    ok = True
+    if all(Aq[i, j] == 0 for i in range(n) for j in range(3)):
+        facts.append("A E_p = 0")
+    else:
+        ok = False
+    LA = Lq * Aq
+    if all(LA[i, j] == 0 for i in range(3) for j in range(n)):
+        facts.append("L A = 0")
+    else:
+        ok = False
+    LE = flint.fmpq_mat([[Lq[i, j] for j in range(3)] for i in range(3)])
+    if LE == flint.fmpq_mat([[1, 0, 0], [0, 1, 0], [0, 0, 1]]):
+        facts.append("L E_p = I")
+    else:
+        ok = False
+    perm = [i + 3 * s for i in range(3) for s in range(4)]  # axis-major [p v a eta]
+    tri = all(Aq[perm[i], perm[j]] == 0 for i in range(n) for j in range(i))
+    if tri:
+        facts.append("A upper triangular per axis")
+    else:
+        ok = False
+    return ok, ", ".join(facts) + " (exact rational arithmetic)"
+
+
+def _trace_lower_radius(M: Any, powers: int) -> float:
+    """A lower bound of the spectral radius: |tr(M^m)| <= n rho^m for every m."""
+    n = M.nrows()
+    best = 0.0
+    P = M
+    for m in range(1, powers + 1):
+        if m > 1:
+            P = P * M
+        t = _lo(abs(P.trace()) / n)
+        if t > 0:
+            best = max(best, t ** (1.0 / m) * (1 - 1e-15))  # float root: keep it below
+    return best
+
+
+def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any, ...], RigorousProof]:
+    """Every check of a certificate, proved in ball arithmetic, and the proof record.
+
+    Parameters
+    ----------
+    c : Certificate (or an object with the same attributes)
+        Must carry ``rho_k`` (the imposed lower bounds) and ``rho_k_upper``.
+    prec : int, optional
+        Working precision [bits]; default :data:`DEFAULT_PRECISION`.
+
+    Returns
+    -------
+    checks : tuple of Check
+        In the order and with the keys of the float certificate.
+    proof : RigorousProof
+    """
+    flint = _flint()
+    arb = flint.arb
+    model = c.model
+    tol = c.tolerances
+    t0 = time.perf_counter()
+    with _precision(prec):
+        A, B = plant_enclosure(model, prec=prec)
+        struct_ok, struct = _structure(model)
+        Ep = flint.arb_mat(12, 3)
+        for i in range(3):
+            Ep[i, i] = 1
+        L = _q_to_arb(_exact_left_rows(model))
+        P = _eye(12) - Ep * L
+        V = flint.arb_mat([[P[i, j] for j in range(3, 12)] for i in range(12)])
+        Mc = _am(c.M_c)
+        M1 = Ep.transpose() * Mc * Ep
+        Mhat = L.transpose() * M1 * L + P.transpose() * Mc * P
+        D = Mc - A.transpose() * Mc * A
+        S9 = V.transpose() * D * V
+        stable = _lmin(S9)
+        mhat_min = _lmin(Mhat)
+        diff = Mc - Mhat
+        mc_dist = (_max_abs_lower(diff), _hi(_fro(diff)))
+        scale_c = float(np.linalg.eigvalsh(0.5 * (c.M_c + c.M_c.T))[-1])
+
+        # spectral structure: eigenvalues exp(h diag(A)) exactly
+        h = arb(float(model.h))
+        r = _r_ball(model.h, model.gamma)
+        stable_r = (-r).exp()
+        for d in model.drag:
+            stable_r = stable_r.max((-(arb(float(d)) * h)).exp())
+        stable_radius = (_lo(stable_r), _hi(stable_r))
+
+        # controllability: [B, AB, A^2B, A^3B] nonsingular (Hadamard ratio)
+        cols = [B]
+        for _ in range(3):
+            cols.append(A * cols[-1])
+        Kal = flint.arb_mat([[cols[p][i, j] for p in range(4) for j in range(3)] for i in range(12)])
+        det = Kal.det()
+        norms = arb(1)
+        for j in range(12):
+            s = arb(0)
+            for i in range(12):
+                s += Kal[i, j] ** 2
+            norms *= s.sqrt()
+        had = abs(det) / norms
+        had_enc = (max(_lo(had), 0.0), _hi(had))
+
+        # kappa, K
+        kappa = arb(float(c.kappa))
+        G = B.transpose() * Mhat * B
+        g_lo, g_hi = _lmax(G)
+        kl = (_lo(kappa * arb(g_lo)) if math.isfinite(g_lo) else -math.inf,
+              _hi(kappa * arb(g_hi)) if math.isfinite(g_hi) else math.inf)
+        Khat = -(B.transpose() * Mhat * A) * kappa
+        Kf = _am(c.K)
+        k_dev_b = _fro(Kf - Khat) / _fro(Khat)
+        k_dev = (max(_lo(k_dev_b), 0.0), _hi(k_dev_b))
+
+        # closed loop: Lyapunov certificate with the float M_q
+        Acl = A + B * Khat
+        Mq = _am(c.M_q)
+        X = Mq - Acl.transpose() * Mq * Acl
+        x_lo, _ = _lmin(X)
+        mq_lo, mq_hi_min = _lmin(Mq)
+        mq_max = _lmax(Mq)
+        if x_lo > 0 and mq_lo > 0:
+            rho_hi = _hi((1 - arb(x_lo) / arb(mq_max[1])).sqrt())
+        else:
+            rho_hi = math.inf
+        rho_lo = _trace_lower_radius(Acl, 12)
+        cl_radius = (rho_lo, rho_hi)
+
+        # eq. (Mq) residual and the exact solution
+        E = Acl.transpose() * Mq * Acl - Mq + _eye(12)
+        e_fro = _hi(_fro(E))
+        e2 = (_max_abs_lower(E), e_fro)
+        mq_norm = max(1.0, float(np.linalg.eigvalsh(0.5 * (c.M_q + c.M_q.T))[-1]))
+        mq_res = (_lo(arb(e2[0]) / mq_norm), _hi(arb(e2[1]) / mq_norm))
+        if e_fro < 1 and math.isfinite(mq_max[1]):
+            mq_dist = _hi(arb(e_fro) * arb(mq_max[1]) / (1 - arb(e_fro)))
+        else:
+            mq_dist = math.inf
+
+        # lambda, eq. (lambda eq), with M_q_hat in M_q +- mq_dist
+        Y = A.transpose() * Mq * B
+        s2 = _lmax(Y.transpose() * Y)
+        normA, normB = _fro(A), _fro(B)
+        if math.isfinite(mq_dist) and s2[0] >= 0 and math.isfinite(s2[1]):
+            spread = normA * normB * arb(mq_dist)
+            sig_lo = _lo(arb(s2[0]).sqrt() - spread)
+            sig_hi = _hi(arb(s2[1]).sqrt() + spread)
+        else:
+            sig_lo, sig_hi = -math.inf, math.inf
+        lu = arb(float(c.L_u)) if math.isfinite(c.L_u) else arb("nan")
+        if mhat_min[0] > 0 and math.isfinite(sig_lo) and lu.is_finite():
+            lam_b = 2 * kappa * lu * _iv(max(sig_lo, 0.0), sig_hi) / _iv(mhat_min[0], mhat_min[1]).sqrt()
+            lam_enc = (_lo(lam_b), _hi(lam_b))
+        else:
+            lam_b, lam_enc = arb("nan"), (-math.inf, math.inf)
+        if math.isfinite(c.lam) and lam_b.is_finite():
+            dev = abs(arb(float(c.lam)) - lam_b) / lam_b
+            lam_dev = (max(_lo(dev), 0.0), _hi(dev))
+        else:
+            lam_dev = (-math.inf, math.inf)
+
+        # eq. (theta)
+        Qa, Ra = _am(c.Q), _am(c.R)
+        diag_R = bool(np.all(c.R == np.diag(np.diag(c.R))))
+        if diag_R:
+            T = Qa + Khat.transpose() * Ra * Khat
+        else:
+            r_hi = _lmax(Ra)[1]
+            T = Qa + Khat.transpose() * Khat * arb(r_hi)
+        th = _lmax(T)
+        q_min, r_min = _lmin(Qa), _lmin(Ra)
+        t_matrix = time.perf_counter() - t0
+
+        # thrust margin
+        t1 = time.perf_counter()
+        lo_seq = np.asarray(c.rho_k, dtype=np.float64)
+        hi_seq = np.asarray(c.rho_k_upper, dtype=np.float64)
+        rs = rho_star_enclosure(lo_seq, hi_seq, model.h, model.gamma, prec=prec)
+        hg = _hgamma(lo_seq, hi_seq, model.h, model.gamma)
+        rho_min_enc = (float(np.min(lo_seq)), float(np.min(hi_seq)))
+        stored = arb(float(c.bounds.rho_star))
+        imp = rs["imposed"]
+        rs_margin = (_lo(arb(imp[0]) - stored), _hi(arb(imp[1]) - stored))
+        l1 = arb(0)
+        rows = np.asarray(c.polytope.rows, dtype=np.float64)
+        l1s = []
+        for row in rows:
+            s = arb(0)
+            for v in row:
+                s += abs(arb(float(v)))
+            l1s.append(s)
+        l1 = l1s[0]
+        for s in l1s[1:]:
+            l1 = l1.max(s)
+        gauge = arb(float(c.u_max)) * l1
+        if c.bounds.rho_star > 0:
+            cube_margin_b = (stored - gauge) / stored
+            cube_val = gauge / stored
+            cube = ((_lo(cube_val), _hi(cube_val)), (_lo(cube_margin_b), _hi(cube_margin_b)))
+        else:
+            cube = ((-math.inf, math.inf), (-math.inf, math.inf))
+        lu_um = (arb(float(c.L_u)) * arb(float(c.u_max))) if math.isfinite(c.L_u) else arb("nan")
+        lu_enc = (_lo(lu_um), _hi(lu_um)) if lu_um.is_finite() else (-math.inf, math.inf)
+        t_rho = time.perf_counter() - t1
+
+    mc_note = (
+        "proved for M_c_hat = L' M1 L + P' M_c P: A_d' M_c_hat A_d - M_c_hat = P'(A_d' M_c A_d - M_c)P is exactly 0 "
+        f"on E_p and negative definite on ker L (lambda_min of V'(M_c - A_d' M_c A_d)V in [{_fmt(stable[0])}, {_fmt(stable[1])}]); "
+        f"||M_c - M_c_hat||_2 in [{_fmt(mc_dist[0])}, {_fmt(mc_dist[1])}]"
+    )
+    if struct_ok and stable[0] > 0:
+        lyap_val = (0.0, 0.0)
+    elif struct_ok and _lmax(S9)[0] > 0:
+        W = P.transpose() * (A.transpose() * Mc * A - Mc) * P
+        lyap_val = (0.0, math.inf)  # positive; refine below
+        with _precision(prec):
+            m9 = _sym_mid(S9)
+            w, U = np.linalg.eigh(m9)
+            y = _am(U[:, -1].reshape(-1, 1))
+            x = V * y
+            rq = (x.transpose() * W * x)[0, 0] / (x.transpose() * x)[0, 0]
+            lyap_val = (_lo(rq / scale_c), _hi(_fro(W) / scale_c))
+    else:
+        lyap_val = (-math.inf, math.inf)
+
+    th_name = (
+        "Theta >= lambda_max(Q + K' R K)" if diag_R
+        else "Theta >= lambda_max(Q + lambda_max(R) K' K) (R not diagonal)"
+    )
+    exact = lambda x: (float(x), float(x))  # noqa: E731
+    checks = (
+        _check("spectral_radius", "spectral radius of A_d <= 1", "footnote 1 (marginal stability)",
+               exact(1.0) if struct_ok else (-math.inf, math.inf), "<=", 1.0,
+               note=("exact: eigenvalues of A_d are e^{h diag(A)}, " + struct) if struct_ok else
+               "the model lacks the outer-loop structure the proof uses"),
+        _check("unit_semisimple",
+               "eigenvalue 1 of A_d semisimple: A_d E_p = E_p, L A_d = L, stable part radius < 1",
+               "footnote 1 (marginal stability)",
+               stable_radius if struct_ok else (-math.inf, math.inf), "<", 1.0,
+               note="value: spectral radius of A_d on ker L, max(e^{-d_i h}, e^{-h/gamma})"),
+        _check("controllable", "(A_d, B_d) controllable ([B, AB, A^2B, A^3B] nonsingular, Hadamard ratio)",
+               "Theorem 1, Theorem 3", had_enc, ">", 0.0),
+        _check("mc_positive_definite", "M_c_hat positive definite (lambda_min)", "eq. (Mc)", mhat_min, ">", 0.0,
+               note="M_c_hat, the matrix eq. (Mc) is proved for"),
+        _check("mc_lyapunov", "A_d' M_c_hat A_d - M_c_hat <= 0 (lambda_max / lambda_max(M_c))", "eq. (Mc)",
+               lyap_val, "<=", 0.0, note=mc_note),
+        _check("kappa_gain", "kappa lambda_max(B_d' M_c_hat B_d) < 1", "eq. (kappa)", kl, "<", 1.0),
+        _check("k_definition", "K = -kappa B_d' M_c_hat A_d (relative deviation)", "eq. (smallgain)", k_dev, "<=", 0.0,
+               tolerance=tol.definition),
+        _check("closed_loop_schur", "A_d + B_d K is Schur (spectral radius)", "eq. (Mq)", cl_radius, "<", 1.0,
+               note="upper bound from the Lyapunov certificate M_q - Acl' M_q Acl > 0, lower bound from traces"),
+        _check("mq_positive_definite", "M_q positive definite (lambda_min)", "eq. (Mq)", (mq_lo, mq_hi_min), ">", 0.0),
+        _check("mq_residual", "(A_d+B_d K)' M_q (A_d+B_d K) - M_q = -I (relative residual)", "eq. (Mq)", mq_res,
+               "<=", 0.0, tolerance=tol.lyapunov,
+               note=f"the exact solution of eq. (Mq) is within {_fmt(mq_dist)} of M_q (2-norm)"),
+        _check("q_positive_definite", "Q positive definite (lambda_min)", "Theorem 3", q_min, ">", 0.0),
+        _check("r_positive_definite", "R positive definite (lambda_min)", "Theorem 3", r_min, ">", 0.0),
+        _check("reference_feasible", "reference feasible: min_k rho(k) > 0", "eqs. (R(t)), (R(k))", rho_min_enc, ">", 0.0),
+        _check("hgamma", "h/gamma condition: rho(k+1) > e^{-h/gamma}(1+h/gamma) rho(k) at every k",
+               "eq. (h/gam cons), Theorem 2", (-math.inf, math.inf), ">", 0.0,
+               margin=hg["margin"],
+               note=(f"undecided at k = {_klist(hg['undecided'])}" if hg["undecided"] else "")
+               + ("; " if hg["undecided"] and hg["refuted"] else "")
+               + (f"refuted at k = {_klist(hg['refuted'])}" if hg["refuted"] else "")),
+        _check("rho_star_positive", "rho* > 0 (eq. (R*) on the imposed radii)", "Lemma 4, eq. (R*)", imp, ">", 0.0),
+        _check("rho_star_definition", "stored rho* <= eq. (R*) on the imposed radii", "Lemma 4, eq. (R star bound)",
+               (float(c.bounds.rho_star),) * 2, "<=", 0.5 * (imp[0] + imp[1]), margin=rs_margin),
+        _check("saturation_cube", "saturation cube inside U'' (gauge of its vertex / rho*)", "Theorem 3 proof, Lemma 4",
+               cube[0], "<=", 1.0, margin=cube[1]),
+        _check("lu_umax", "L_u u_max > 1", "Theorem 3", lu_enc, ">", 1.0),
+        _check("lambda_definition", "lambda equals eq. (lambda eq) (relative deviation)", "eq. (lambda eq)", lam_dev,
+               "<=", 0.0, tolerance=tol.definition,
+               note=f"lambda of eq. (lambda eq) in [{_fmt(lam_enc[0])}, {_fmt(lam_enc[1])}]"),
+        _check(
+            "theta", th_name, "eq. (theta)", (float(c.theta),) * 2, ">=", 0.5 * (th[0] + th[1]),
+            margin=(_lo(arb(float(c.theta)) - arb(th[1])) if math.isfinite(th[1]) else -math.inf,
+                    _hi(arb(float(c.theta)) - arb(th[0])) if math.isfinite(th[0]) else math.inf),
+        ),
+    )
+    A_float_dev = float(np.max(np.abs(model.A_d - _mid(A))))
+    proof = RigorousProof(
+        precision=int(prec),
+        structure=struct if struct_ok else "",
+        A_d_radius=_max_rad(A),
+        A_d_float_deviation=A_float_dev,
+        M_c_hat=_mid(Mhat),
+        M_c_distance=mc_dist,
+        stable_part=stable,
+        stable_radius=stable_radius,
+        kappa_lambda=kl,
+        closed_loop_radius=cl_radius,
+        M_q_hat_distance=mq_dist,
+        lam=lam_enc,
+        theta_min=th,
+        rho_star_imposed=imp,
+        rho_star_true=rs["true"],
+        hgamma_margin=hg["margin"],
+        hgamma_bound=hg["bound"],
+        hgamma_undecided=hg["undecided"],
+        hgamma_refuted=hg["refuted"],
+        seconds={"matrices": t_matrix, "rho": t_rho},
+    )
+    return checks, proof
+
+
+def _klist(ks: Sequence[int], limit: int = 8) -> str:
+    shown = ", ".join(str(k) for k in ks[:limit])
+    return shown + (f", ... ({len(ks)} in all)" if len(ks) > limit else "")
+
+
+def theta_min_upper(model: Any, M_c: Any, kappa: float, Q: Any, R: Any, *, prec: int = DEFAULT_PRECISION) -> float:
+    r"""A float proved to be :math:`\ge` the bound of eq. (theta) for the exact :math:`\hat K = -\kappa B_d^\top\hat M_cA_d`."""
+    flint = _flint()
+    arb = flint.arb
+    with _precision(prec):
+        A, B = plant_enclosure(model, prec=prec)
+        Ep = flint.arb_mat(12, 3)
+        for i in range(3):
+            Ep[i, i] = 1
+        L = _q_to_arb(_exact_left_rows(model))
+        P = _eye(12) - Ep * L
+        Mc = _am(M_c)
+        Mhat = L.transpose() * (Ep.transpose() * Mc * Ep) * L + P.transpose() * Mc * P
+        Khat = -(B.transpose() * Mhat * A) * arb(float(kappa))
+        R = np.asarray(R, dtype=np.float64)
+        if bool(np.all(R == np.diag(np.diag(R)))):
+            T = _am(Q) + Khat.transpose() * _am(R) * Khat
+        else:
+            T = _am(Q) + Khat.transpose() * Khat * arb(_lmax(_am(R))[1])
+        return _lmax(T)[1]
+
+
+def rounded_down(x: Any, *, prec: int = DEFAULT_PRECISION) -> float:
+    """The largest float certainly <= the ball ``x``."""
+    return _lo(x)
+
+
+def saturation_level(rho_star: float, rows: Any, *, prec: int = DEFAULT_PRECISION) -> float:
+    r"""A float :math:`u_{\max} \le \rho^*/\max_j\|f_j\|_1`, proved: the cube :math:`[-u_{\max}, u_{\max}]^3` lies in :math:`\rho^*\mathcal P`."""
+    arb = _flint().arb
+    with _precision(prec):
+        l1 = None
+        for row in np.asarray(rows, dtype=np.float64):
+            s = arb(0)
+            for v in row:
+                s += abs(arb(float(v)))
+            l1 = s if l1 is None else l1.max(s)
+        if not rho_star > 0:  # no valid level; reported by the failing checks
+            return float(rho_star) / float(l1.mid()) if math.isfinite(rho_star) else math.nan
+        return _lo(arb(float(rho_star)) / l1)
+
+
+def product_upper(a: float, b: float, *, prec: int = DEFAULT_PRECISION) -> float:
+    """The smallest float certainly >= a*b."""
+    arb = _flint().arb
+    with _precision(prec):
+        return _hi(arb(float(a)) * arb(float(b)))

@@ -14,7 +14,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 MODULES = [
     "mpccert.model", "mpccert.layout", "mpccert.reference", "mpccert.margin", "mpccert.polytope",
-    "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.mpc", "mpccert.simulate",
+    "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.rigorous", "mpccert.mpc",
+    "mpccert.simulate",
     "mpccert.study", "mpccert.scenario", "mpccert.report", "mpccert.plots", "mpccert.errors",
 ]
 OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.audit"]

@@ -43,6 +43,7 @@ from .mpc import CONTROLLERS, MPCStep, TrackingMPC, controller_certificate
 from .quadrotor import QuadrotorParameters
 from .reference import FlatReference
 from .report import write_report
+from .rigorous import RigorousProof
 from .scenario import Scenario, load_scenario, paper_scenario
 from .simulate import SimulationResult, initial_error_at_rest, simulate_outer_loop
 from .stability import (
@@ -108,6 +109,7 @@ __all__ = [
     "QuadrotorParameters",
     "rho_star",
     "RhoStar",
+    "RigorousProof",
     "Scenario",
     "ScenarioError",
     "sdp_mc",

@@ -431,15 +431,44 @@ class Certificate:
         return checks
 
     # ------------------------------------------------------------- renderings
+    def check(self, key: str) -> Check:
+        """The check with the given :attr:`Check.key` (e.g. ``"kappa_gain"``)."""
+        for c in self.checks:
+            if c.key == key:
+                return c
+        raise InvalidParameterError(
+            f"no check with key {key!r}; the keys are {[c.key for c in self.checks]}."
+        )
+
+    @property
+    def not_proved(self) -> tuple[Check, ...]:
+        """Rigorous mode: the checks refuted or undecided (same as :attr:`failed`)."""
+        return self.failed
+
     def to_dict(self) -> dict[str, Any]:
         r"""Every quantity and check as JSON-ready Python objects.
 
         Arrays become nested lists; an undefined number (NaN, e.g. ``L_u``
-        when :math:`\rho^* \le 0`) becomes ``None`` (JSON ``null``).
+        when :math:`\rho^* \le 0`) becomes ``None`` (JSON ``null``).  A
+        rigorous certificate adds ``"rigorous": true``, per check
+        ``"status"``, ``"enclosure"`` and ``"reason"``, ``"rho_k_lower"`` and
+        ``"rho_k_upper"``, and ``"proof"`` (the enclosures of
+        :class:`~mpccert.rigorous.RigorousProof`).
         """
         b = self.bounds
-        return _jsonable({
+        hg_check = next((c for c in self.checks if c.key == "hgamma"), None)
+        hgamma = {
+            "holds": self.hgamma.holds if hg_check is None else hg_check.holds,
+            "status": ("holds" if self.hgamma.holds else "fails") if hg_check is None else hg_check.status,
+            "worst_k": self.hgamma.worst_k,
+            "min_ratio": self.hgamma.min_ratio,
+            "bound": self.hgamma.bound,
+            "margin": self.hgamma.margin,
+            "violations": len(self.hgamma.violations),
+        }
+        out: dict[str, Any] = {
             "holds": self.holds,
+            "rigorous": self.rigorous,
             "polytope": self.polytope.name,
             "mc_method": self.mc.method,
             "h": self.model.h,
@@ -468,17 +497,18 @@ class Certificate:
             "lambda": self.lam,
             "theta": self.theta,
             "theta_min": self.theta_min,
-            "hgamma": {
-                "holds": self.hgamma.holds,
-                "worst_k": self.hgamma.worst_k,
-                "min_ratio": self.hgamma.min_ratio,
-                "bound": self.hgamma.bound,
-                "margin": self.hgamma.margin,
-                "violations": len(self.hgamma.violations),
-            },
+            "hgamma": hgamma,
             "checks": [c.to_dict() for c in self.checks],
             "timings": dict(self.timings),
-        })
+        }
+        if self.rigorous:
+            hgamma["undecided_k"] = list(self.proof.hgamma_undecided)
+            hgamma["refuted_k"] = list(self.proof.hgamma_refuted)
+            hgamma["margin_enclosure"] = list(self.proof.hgamma_margin)
+            out["rho_k_lower"] = self.rho_k.tolist()
+            out["rho_k_upper"] = self.rho_k_upper.tolist() if self.rho_k_upper is not None else None
+            out["proof"] = self.proof.to_dict()
+        return _jsonable(out)
 
     def to_json(self, *, indent: int | None = 2) -> str:
         """:meth:`to_dict` as a JSON string."""
@@ -507,11 +537,29 @@ class Certificate:
             ("min_k rho(k+1)/rho(k)", "eq. (h/gam cons)", self.hgamma.min_ratio),
         ]
 
+    def enclosures(self) -> list[tuple[str, str, tuple[float, float]]]:
+        """Rigorous mode: (quantity, paper equation, (lo, hi)) of the proved enclosures; empty in float mode."""
+        if not self.rigorous:
+            return []
+        p = self.proof
+        return [
+            ("rho* on the imposed radii rho_lower(j)", "eq. (R*)", p.rho_star_imposed),
+            ("rho* of the true rho(j)", "eq. (R*)", p.rho_star_true),
+            ("kappa lambda_max(B_d' M_c_hat B_d)", "eq. (kappa)", p.kappa_lambda),
+            ("lambda (exact M_c_hat, M_q_hat)", "eq. (lambda eq)", p.lam),
+            ("Theta_min", "eq. (theta)", p.theta_min),
+            ("h/gamma margin min_k rho(k+1)/rho(k) - bound", "eq. (h/gam cons)", p.hgamma_margin),
+            ("||M_c - M_c_hat||_2", "eq. (Mc)", p.M_c_distance),
+            ("lambda_min(V'(M_c - A_d' M_c A_d)V)", "eq. (Mc)", p.stable_part),
+            ("spectral radius of A_d + B_d K", "eq. (Mq)", p.closed_loop_radius),
+        ]
+
     def to_text(self) -> str:
         """A readable plain-text table of the quantities and the checks."""
+        mode = ", rigorous (ball arithmetic)" if self.rigorous else ""
         lines = [
             f"mpccert certificate: polytope {self.polytope.name}, M_c by {self.mc.method}, "
-            f"h = {self.model.h:g} s, gamma = {self.model.gamma:g} s, N = {self.horizon}",
+            f"h = {self.model.h:g} s, gamma = {self.model.gamma:g} s, N = {self.horizon}{mode}",
             "",
             "Quantities",
         ]
@@ -522,37 +570,67 @@ class Certificate:
             f"  {'h/gamma worst k':<{width}}  {self.hgamma.worst_k:>14d}   "
             f"t = {self.hgamma.worst_k * self.model.h:g} s"
         )
+        if self.rigorous:
+            lines += ["", "Proved enclosures"]
+            ew = max(len(e[0]) for e in self.enclosures())
+            for sym, eq, (lo, hi) in self.enclosures():
+                lines.append(f"  {sym:<{ew}}  [{lo:.12g}, {hi:.12g}]   {eq}")
         lines += ["", "Checks"]
         nw = max(len(c.name) for c in self.checks)
         for c in self.checks:
-            mark = "ok  " if c.holds else "FAIL"
+            mark = {"holds": "ok  ", "fails": "FAIL", "proved": "proved   ", "refuted": "REFUTED  ",
+                    "undecided": "UNDECIDED"}[c.status]
             value = f"{c.value:>12.6g}" if math.isfinite(c.value) else f"{'undefined':>12}"
-            margin = f"{c.margin:>11.4g}" if math.isfinite(c.margin) else f"{'n/a':>11}"
+            if c.enclosure is not None:
+                lo, hi = c.enclosure
+                margin = f"in [{lo:.4g}, {hi:.4g}]"
+            else:
+                margin = f"{c.margin:>11.4g}" if math.isfinite(c.margin) else f"{'n/a':>11}"
+            tol_s = f" (tolerance {c.tolerance:g})" if c.tolerance else ""
             lines.append(
                 f"  {mark} {c.name:<{nw}}  {value} {c.relation:>2} {c.bound:<12.6g}"
-                f" margin {margin}   {c.equation}"
+                f" margin {margin}{tol_s}   {c.equation}"
             )
+            if c.enclosure is not None and c.status != "proved":
+                lines.append(f"      {c.status}: {c.reason}")
         if not math.isfinite(self.lam):
             lines.append("  (L_u and lambda are undefined because rho* <= 0: repair the h/gamma condition first.)")
-        n_fail = len(self.failed)
-        lines += ["", "All checks hold." if n_fail == 0 else f"{n_fail} check(s) FAIL."]
+        bad = self.failed
+        if self.rigorous:
+            if not bad:
+                lines += ["", "All checks proved."]
+            else:
+                n_ref = sum(c.status == "refuted" for c in bad)
+                lines += ["", f"{len(bad)} check(s) NOT PROVED ({n_ref} refuted, {len(bad) - n_ref} undecided):"]
+                lines += [f"  {c.key}: {c.status}: {c.reason}" for c in bad]
+        else:
+            lines += ["", "All checks hold." if not bad else f"{len(bad)} check(s) FAIL."]
         return "\n".join(lines)
 
     def to_markdown(self) -> str:
         """The quantities and checks as Markdown tables."""
+        mode = ", rigorous" if self.rigorous else ""
         out = [
-            f"# Certificate ({self.polytope.name}, M_c by {self.mc.method})",
+            f"# Certificate ({self.polytope.name}, M_c by {self.mc.method}{mode})",
             "",
             "| quantity | value | paper |",
             "|---|---:|---|",
         ]
         out += [f"| {s} | {v:.6g} | {e} |" for s, e, v in self.quantities()]
-        out += ["", "| check | value | relation | bound | margin | holds | paper |", "|---|---:|:---:|---:|---:|:---:|---|"]
-        out += [
-            f"| {c.name} | {c.value:.6g} | {c.relation} | {c.bound:.6g} | {c.margin:.4g} | "
-            f"{'yes' if c.holds else '**no**'} | {c.equation} |"
-            for c in self.checks
-        ]
+        if self.rigorous:
+            out += ["", "| proved enclosure | lo | hi | paper |", "|---|---:|---:|---|"]
+            out += [f"| {s} | {lo:.12g} | {hi:.12g} | {e} |" for s, e, (lo, hi) in self.enclosures()]
+        out += ["", "| check | value | relation | bound | margin | tolerance | status | paper |",
+                "|---|---:|:---:|---:|---:|---:|:---:|---|"]
+        for c in self.checks:
+            margin = f"[{c.enclosure[0]:.4g}, {c.enclosure[1]:.4g}]" if c.enclosure is not None else f"{c.margin:.4g}"
+            status = c.status if c.holds else f"**{c.status}**"
+            if c.enclosure is not None and not c.holds:
+                status += f" ({c.reason})"
+            out.append(
+                f"| {c.name} | {c.value:.6g} | {c.relation} | {c.bound:.6g} | {margin} | "
+                f"{c.tolerance:g} | {status} | {c.equation} |"
+            )
         return "\n".join(out) + "\n"
 
 

@@ -1,8 +1,10 @@
 """The ``mpccert`` command line.
 
-* ``mpccert certify (SCENARIO.toml | --scenario NAME) [--json] [--mc-method M]``
+* ``mpccert certify (SCENARIO.toml | --scenario NAME) [--json] [--mc-method M] [--rigorous]``
   prints the certificate of a design.  Exit status: 0 when every check
-  holds, 1 when a check fails (the report is still printed).
+  holds, 1 when a check fails (the report is still printed).  With
+  ``--rigorous`` every check is proved in ball arithmetic: 0 only when every
+  check is proved, 1 when one is refuted or undecided.
 * ``mpccert polytopes [SCENARIO.toml | --scenario NAME] [--json] [--plot DIR] [--orient]``
   tabulates the polytope trade-off (and u_max for a scenario).
 * ``mpccert simulate``, ``mpccert report``, ``mpccert audit``: see ``docs/cli.md``.
@@ -53,7 +55,7 @@ class _UsageError(Exception):
 def _cmd_certify(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     overrides = {"mc_method": args.mc_method} if args.mc_method else {}
-    cert = scenario.certify(**overrides)
+    cert = scenario.certify(rigorous=bool(getattr(args, "rigorous", False)), **overrides)
     if args.json:
         data = {"scenario": scenario.name, **cert.to_dict()}
         print(json.dumps(data, indent=2))
@@ -267,6 +269,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_args(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
     p.add_argument("--mc-method", choices=["lyapunov", "sdp"], help="override certificate.mc_method")
+    p.add_argument(
+        "--rigorous", action="store_true",
+        help="prove every check in ball arithmetic (exit 0 only when every check is proved)",
+    )
     p.set_defaults(func=_cmd_certify)
     p = sub.add_parser(
         "polytopes", help="tabulate polytopes for the set U: facets, rows, volume, inscribed cube, u_max"

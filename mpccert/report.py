@@ -165,10 +165,15 @@ def build_blocks(
             f"Θ = {_fmt(cert.theta)}; h/γ condition margin {_fmt(cert.hgamma.margin)} at k = {cert.hgamma.worst_k}."
         ),
         _Heading("Checks"),
-        _Para("Each row is one hypothesis or inequality; margin > 0 means it holds with that much room."),
+        _Para("Each row is one hypothesis or inequality.  The margin is the signed distance to the bound "
+              "(> 0: the inequality holds exactly with that much room); a check with a tolerance holds when "
+              "margin ≥ −tolerance (round-off allowance, stated separately).  Status: holds/fails for float checks, "
+              "proved/refuted/undecided for rigorous ones (then the margin is a proved enclosure)."),
         _Table(
-            ("check", "value", "relation", "bound", "margin", "holds", "paper"),
-            tuple((c.name, _fmt(c.value), c.relation, _fmt(c.bound), _fmt(c.margin), "yes" if c.holds else "NO", c.equation)
+            ("check", "key", "value", "relation", "bound", "margin", "tolerance", "status", "paper"),
+            tuple((c.name, c.key, _fmt(c.value), c.relation, _fmt(c.bound),
+                   f"[{_fmt(c.enclosure[0])}, {_fmt(c.enclosure[1])}]" if c.enclosure is not None else _fmt(c.margin),
+                   _fmt(c.tolerance) if c.tolerance else "", c.status if c.holds else c.status.upper(), c.equation)
                   for c in cert.checks),
             tuple(not c.holds for c in cert.checks),
         ),
@@ -236,9 +241,12 @@ def build_blocks(
             _Para(f"From rest at the world origin (x0 = {np.array2string(x0, precision=3, separator=', ')}), "
                   "25 s, exact inter-sample a_d(t) (Appendix A). Checks along each run: the optimal cost decreases by at "
                   "least the stage cost (Theorem 3), a_d(t) stays in the polytope and the ball between samples "
-                  "(Lemma 1), the thrust stays in [δ, T_max], the error converges, every solve is optimal."),
+                  "(Lemma 1), the thrust stays in [δ, T_max], the error converges, every solve is optimal. "
+                  "A margin is the signed distance to its constraint (negative: outside by that much); the checks "
+                  "allow the solver's round-off, 1e-6 m/s² on the constraints and 1e-6·|J*| + 1e-8 on the cost "
+                  "decrease, and hold only within that stated allowance."),
             _Table(("controller", "RMSE x, y, z [m]", "comb.", "polytope margin", "ball margin", "thrust [m/s²]",
-                    "fallbacks", "median ms", "checks hold"), tuple(rows), tuple(fails)),
+                    "fallbacks", "median ms", "checks hold (within allowance)"), tuple(rows), tuple(fails)),
             _Figure("position_errors.png", "Position errors p̃ per axis."),
             _Figure("acceleration.png", "a_d per axis against ±ρ(t) and ±ρ(t)/√3."),
             _Figure("rho_imposed.png", "ρ(t) and the radius each controller imposes."),

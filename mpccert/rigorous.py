@@ -572,10 +572,10 @@ def _check(
     enc = f"enclosure [{_fmt(m_lo)}, {_fmt(m_hi)}] of the margin"
     limit = "0" if tolerance == 0 else f"-tolerance = {_fmt(-tolerance)}"
     if status == "proved":
-        reason = f"{enc} is above {limit}" if relation in ("<", ">") or m_lo > -tolerance else f"{enc} is at least {limit}"
+        reason = f"{enc} is above {limit}" if m_lo > -tolerance else f"{enc} is at least {limit}"
     elif status == "refuted":
-        reason = f"{enc} is below {limit}"
-    elif not (math.isfinite(m_lo) and math.isfinite(m_hi)):
+        reason = f"{enc} is below {limit}" if m_hi < -tolerance else f"{enc} is at most {limit} (strict relation)"
+    elif not math.isfinite(m_lo) and not math.isfinite(m_hi):
         reason = "no finite enclosure could be computed"
     else:
         reason = f"{enc} straddles {limit}"
@@ -720,6 +720,17 @@ def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any
         else:
             rho_hi = math.inf
         rho_lo = _trace_lower_radius(Acl, 12)
+        # Tight enclosure of the eigenvalues (Arb's verified eigensolver, Rump's method); it may fail to
+        # isolate them, and the Lyapunov certificate above is an independent proof.
+        try:
+            eig = flint.acb_mat(Acl).eig()
+            r_eig = abs(eig[0])
+            for e in eig[1:]:
+                r_eig = r_eig.max(abs(e))
+            rho_lo, rho_hi = max(rho_lo, _lo(r_eig)), min(rho_hi, _hi(r_eig))
+            cl_note = "Lyapunov certificate M_q - Acl' M_q Acl > 0 and Arb's verified eigenvalue enclosure"
+        except (ValueError, ArithmeticError):
+            cl_note = "upper bound from the Lyapunov certificate M_q - Acl' M_q Acl > 0, lower bound from traces"
         cl_radius = (rho_lo, rho_hi)
 
         # eq. (Mq) residual and the exact solution
@@ -806,13 +817,12 @@ def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any
     )
     if struct_ok and stable[0] > 0:
         lyap_val = (0.0, 0.0)
-    elif struct_ok and _lmax(S9)[0] > 0:
-        W = P.transpose() * (A.transpose() * Mc * A - Mc) * P
-        lyap_val = (0.0, math.inf)  # positive; refine below
+    elif struct_ok and stable[1] < 0:  # a direction of increase: refuted
         with _precision(prec):
+            W = P.transpose() * (A.transpose() * Mc * A - Mc) * P
             m9 = _sym_mid(S9)
             w, U = np.linalg.eigh(m9)
-            y = _am(U[:, -1].reshape(-1, 1))
+            y = _am(U[:, 0].reshape(-1, 1))
             x = V * y
             rq = (x.transpose() * W * x)[0, 0] / (x.transpose() * x)[0, 0]
             lyap_val = (_lo(rq / scale_c), _hi(_fro(W) / scale_c))
@@ -844,7 +854,7 @@ def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any
         _check("k_definition", "K = -kappa B_d' M_c_hat A_d (relative deviation)", "eq. (smallgain)", k_dev, "<=", 0.0,
                tolerance=tol.definition),
         _check("closed_loop_schur", "A_d + B_d K is Schur (spectral radius)", "eq. (Mq)", cl_radius, "<", 1.0,
-               note="upper bound from the Lyapunov certificate M_q - Acl' M_q Acl > 0, lower bound from traces"),
+               note=cl_note),
         _check("mq_positive_definite", "M_q positive definite (lambda_min)", "eq. (Mq)", (mq_lo, mq_hi_min), ">", 0.0),
         _check("mq_residual", "(A_d+B_d K)' M_q (A_d+B_d K) - M_q = -I (relative residual)", "eq. (Mq)", mq_res,
                "<=", 0.0, tolerance=tol.lyapunov,
@@ -852,8 +862,10 @@ def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any
         _check("q_positive_definite", "Q positive definite (lambda_min)", "Theorem 3", q_min, ">", 0.0),
         _check("r_positive_definite", "R positive definite (lambda_min)", "Theorem 3", r_min, ">", 0.0),
         _check("reference_feasible", "reference feasible: min_k rho(k) > 0", "eqs. (R(t)), (R(k))", rho_min_enc, ">", 0.0),
-        _check("hgamma", "h/gamma condition: rho(k+1) > e^{-h/gamma}(1+h/gamma) rho(k) at every k",
-               "eq. (h/gam cons), Theorem 2", (-math.inf, math.inf), ">", 0.0,
+        _check("hgamma", "h/gamma condition: min_k rho(k+1)/rho(k) > e^{-h/gamma}(1+h/gamma)",
+               "eq. (h/gam cons), Theorem 2",
+               (hg["margin"][0] + hg["bound"][0], hg["margin"][1] + hg["bound"][1]), ">",
+               0.5 * (hg["bound"][0] + hg["bound"][1]),
                margin=hg["margin"],
                note=(f"undecided at k = {_klist(hg['undecided'])}" if hg["undecided"] else "")
                + ("; " if hg["undecided"] and hg["refuted"] else "")

@@ -270,11 +270,13 @@ class Scenario:
 
         return self._once("polytope", lambda: polytope_by_name(self.values["outer_loop"]["polytope"]), "outer_loop.polytope")
 
-    def certify(self, **overrides: Any) -> Any:
+    def certify(self, *, rigorous: bool = False, **overrides: Any) -> Any:
         """:func:`~mpccert.certificate.certify` with the scenario's settings.
 
         Keyword arguments override ``[certificate]`` settings
         (``mc_method``, ``kappa_fraction``, ``lu_factor``, ``theta_factor``).
+        ``rigorous=True`` proves every check in ball arithmetic
+        (:mod:`mpccert.rigorous`).
         """
         from .certificate import certify
 
@@ -287,11 +289,12 @@ class Scenario:
         o = self.values["outer_loop"]
         model, margin, poly = self.model(), self.margin(), self.polytope()
         return self._once(
-            "certificate:" + repr(sorted(settings.items())),
+            "certificate:" + ("rigorous:" if rigorous else "") + repr(sorted(settings.items())),
             lambda: certify(
                 model, margin, poly, o["Q"], o["R"], o["horizon"], Q_layout=o["Q_layout"],
                 mc_method=settings["mc_method"], kappa_fraction=settings["kappa_fraction"],
                 lu_factor=settings["lu_factor"], theta_factor=settings["theta_factor"],
+                rigorous=rigorous,
             ),
             "certificate",
         )

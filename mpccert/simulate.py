@@ -194,7 +194,9 @@ class SimulationResult:
         Parameters
         ----------
         cost_rtol, cost_atol : float, optional
-            Solver tolerance for the decrease of Theorem 3's proof,
+            Solver allowance for the decrease of Theorem 3's proof (each
+            check's margin is the signed distance to the exact bound, the
+            allowance its separate ``tolerance``),
             :math:`J^*(x_{k+1}) - J^*(x_k) + \ell(x_k, u_k) \le
             \text{cost\_rtol}\,J^*(x_k) + \text{cost\_atol}`.  Defaults 1e-6
             and 1e-8 (Clarabel's gap tolerances are 1e-8 relative and
@@ -211,20 +213,28 @@ class SimulationResult:
         """
         ok = np.isfinite(self.cost)
         both = ok[:-1] & ok[1:]
-        # decrease residual, in units of its tolerance (<= 1 holds)
+        # decrease residual, in units of its solver allowance: the exact claim is <= 0, the allowance is 1
         excess = (self.cost[1:] - self.cost[:-1] + self.stage[:-1])[both]
         allowed = cost_rtol * np.abs(self.cost[:-1][both]) + cost_atol
         worst_dec = float(np.max(excess / allowed)) if excess.size else math.nan
         x0, xK = float(np.linalg.norm(self.x[0])), float(np.linalg.norm(self.x[-1]))
         cmp = Check.compare
+        # Each margin is the signed distance to the exact bound; the solver's
+        # round-off allowance is the separate tolerance (holds iff margin >= -tolerance).
         return (
-            cmp("J*(x_k+1) - J*(x_k) + stage(x_k, u_k) <= 0 (worst k, in units of the solver tolerance)", "Theorem 3 proof", worst_dec, "<=", 1.0),
-            cmp("a_d(t) inside rho_0|k P between samples (worst margin)", "Lemma 1", self.min_polytope_margin, ">=", -constraint_tol),
-            cmp("||a_d(t)|| <= rho(t) between samples (worst margin)", "eq. (TV cons coupled)", self.min_ball_margin, ">=", -constraint_tol),
-            cmp("thrust T(t) >= delta (minimum)", "eq. (constraint), eq. (R(t))", self.min_thrust, ">=", self.delta - constraint_tol),
-            cmp("thrust T(t) <= T_max (maximum)", "eq. (constraint)", self.max_thrust, "<=", self.T_max + constraint_tol),
-            cmp("error converges: ||x_K|| / ||x_0||", "Theorem 3 (UGAS)", xK / x0 if x0 > 0 else 0.0, "<=", converge_ratio),
-            cmp("steps without an optimal solve", "solver outcome", float(self.inaccurate), "<=", 0.0),
+            cmp("J*(x_k+1) - J*(x_k) + stage(x_k, u_k) <= 0 (worst k, in units of the solver allowance)",
+                "Theorem 3 proof", worst_dec, "<=", 0.0, key="cost_decrease", tolerance=1.0),
+            cmp("a_d(t) inside rho_0|k P between samples (worst margin)", "Lemma 1", self.min_polytope_margin, ">=", 0.0,
+                key="polytope_inter_sample", tolerance=constraint_tol),
+            cmp("||a_d(t)|| <= rho(t) between samples (worst margin)", "eq. (TV cons coupled)", self.min_ball_margin,
+                ">=", 0.0, key="ball_inter_sample", tolerance=constraint_tol),
+            cmp("thrust T(t) >= delta (minimum)", "eq. (constraint), eq. (R(t))", self.min_thrust, ">=", self.delta,
+                key="thrust_min", tolerance=constraint_tol),
+            cmp("thrust T(t) <= T_max (maximum)", "eq. (constraint)", self.max_thrust, "<=", self.T_max,
+                key="thrust_max", tolerance=constraint_tol),
+            cmp("error converges: ||x_K|| / ||x_0||", "Theorem 3 (UGAS)", xK / x0 if x0 > 0 else 0.0, "<=", converge_ratio,
+                key="converges"),
+            cmp("steps without an optimal solve", "solver outcome", float(self.inaccurate), "<=", 0.0, key="solver_optimal"),
         )
 
     def summary(self) -> dict[str, Any]:

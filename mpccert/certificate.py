@@ -858,8 +858,19 @@ def _certify(
     mc = compute_mc(A, mc_method, **options)
     timings["M_c"] = time.perf_counter() - t0
 
+    M_c = mc.M_c
+    if rho_bounds is not None and prec is None:
+        from .rigorous import DEFAULT_PRECISION
+
+        prec = DEFAULT_PRECISION
+    if rho_bounds is not None:
+        # Rigorous mode: the MPC uses the float rounding of the proved matrix M_c_hat, the projection of
+        # M_c onto the matrices exactly invariant on the unit directions (idempotent; see mpccert.rigorous).
+        from .rigorous import projected_mc
+
+        M_c = projected_mc(model, mc.M_c, prec=prec)
     t0 = time.perf_counter()
-    sg = small_gain(A, B, mc.M_c, kappa_fraction=kappa_fraction)
+    sg = small_gain(A, B, M_c, kappa_fraction=kappa_fraction)
     timings["K, M_q"] = time.perf_counter() - t0
 
     n_rho = margin.steps + N
@@ -893,7 +904,7 @@ def _certify(
             rho_star=enc["imposed"][0], k_tilde=fb.k_tilde, k_bar=fb.k_bar, k_min=fb.k_min, binding=fb.binding,
         )
         u_max = rig.saturation_level(bounds.rho_star, polytope.rows, prec=prec)
-        th_min = rig.theta_min_upper(model, mc.M_c, sg.kappa, Qb, Rm, prec=prec)
+        th_min = rig.theta_min_upper(model, M_c, sg.kappa, Qb, Rm, prec=prec)
         theta = rig.product_upper(theta_factor, th_min, prec=prec)
         timings["rigorous setup"] = time.perf_counter() - t0
     rho_k.setflags(write=False)
@@ -901,12 +912,12 @@ def _certify(
     # With rho* <= 0 (the h/gamma condition fails) there is no saturation
     # level, so L_u and lambda are undefined: NaN, and their checks fail.
     L_u = lu_factor / u_max if u_max > 0 else math.nan
-    lam = lambda_value(sg.kappa, L_u, A, B, sg.M_q, mc.M_c) if u_max > 0 else math.nan
+    lam = lambda_value(sg.kappa, L_u, A, B, sg.M_q, M_c) if u_max > 0 else math.nan
     for arr in (Qb, Rm):
         arr.setflags(write=False)
 
     contents = dict(
-        model=model, polytope=polytope, Q=Qb, R=Rm, horizon=N, M_c=mc.M_c, mc=mc,
+        model=model, polytope=polytope, Q=Qb, R=Rm, horizon=N, M_c=M_c, mc=mc,
         kappa=sg.kappa, kappa_sup=sg.kappa_sup, kappa_fraction=kappa_fraction, K=sg.K,
         M_q=sg.M_q, rho_k=rho_k, bounds=bounds, hgamma=hg, cube_halfwidth=c_half,
         u_max=u_max, L_u=L_u, lu_factor=lu_factor, lam=lam, theta=theta,

@@ -229,8 +229,10 @@ def _lmin(S: Any) -> tuple[float, float]:
     va = _am(v.reshape(-1, 1))
     rq = (va.transpose() * S * va)[0, 0] / (va.transpose() * va)[0, 0]
     hi = _hi(rq)
+    # The Rayleigh quotient is within O(eps^2) of the eigenvalue: shifts just below it are tried first.
+    center = float(rq.mid()) if rq.is_finite() else lam
     scale = max(float(np.max(np.abs(w))), np.finfo(float).tiny)
-    trials = [lam - r * scale for r in (1e-14, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-2)]
+    trials = [center - r * scale for r in (1e-17, 1e-15, 1e-13, 1e-11, 1e-9, 1e-7, 1e-5, 1e-3, 1e-1)]
     if lam > 0:
         trials += [lam * (1 - 1e-6), lam * 0.5, 0.0]
     trials = sorted({t for t in trials if t <= hi}, reverse=True)
@@ -657,15 +659,9 @@ def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any
     with _precision(prec):
         A, B = plant_enclosure(model, prec=prec)
         struct_ok, struct = _structure(model)
-        Ep = flint.arb_mat(12, 3)
-        for i in range(3):
-            Ep[i, i] = 1
-        L = _q_to_arb(_exact_left_rows(model))
-        P = _eye(12) - Ep * L
-        V = flint.arb_mat([[P[i, j] for j in range(3, 12)] for i in range(12)])
         Mc = _am(c.M_c)
-        M1 = Ep.transpose() * Mc * Ep
-        Mhat = L.transpose() * M1 * L + P.transpose() * Mc * P
+        Mhat, Ep, L, P = _mc_hat(model, Mc)
+        V = flint.arb_mat([[P[i, j] for j in range(3, 12)] for i in range(12)])
         D = Mc - A.transpose() * Mc * A
         S9 = V.transpose() * D * V
         stable = _lmin(S9)
@@ -850,6 +846,9 @@ def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any
                note="M_c_hat, the matrix eq. (Mc) is proved for"),
         _check("mc_lyapunov", "A_d' M_c_hat A_d - M_c_hat <= 0 (lambda_max / lambda_max(M_c))", "eq. (Mc)",
                lyap_val, "<=", 0.0, note=mc_note),
+        _check("mc_hat_distance", "the M_c of the MPC is the proved M_c_hat (||M_c - M_c_hat||_2 / lambda_max(M_c))",
+               "eq. (Mc)", (_lo(arb(mc_dist[0]) / scale_c), _hi(arb(mc_dist[1]) / scale_c)), "<=", 0.0,
+               tolerance=tol.definition),
         _check("kappa_gain", "kappa lambda_max(B_d' M_c_hat B_d) < 1", "eq. (kappa)", kl, "<", 1.0),
         _check("k_definition", "K = -kappa B_d' M_c_hat A_d (relative deviation)", "eq. (smallgain)", k_dev, "<=", 0.0,
                tolerance=tol.definition),
@@ -922,13 +921,7 @@ def theta_min_upper(model: Any, M_c: Any, kappa: float, Q: Any, R: Any, *, prec:
     arb = flint.arb
     with _precision(prec):
         A, B = plant_enclosure(model, prec=prec)
-        Ep = flint.arb_mat(12, 3)
-        for i in range(3):
-            Ep[i, i] = 1
-        L = _q_to_arb(_exact_left_rows(model))
-        P = _eye(12) - Ep * L
-        Mc = _am(M_c)
-        Mhat = L.transpose() * (Ep.transpose() * Mc * Ep) * L + P.transpose() * Mc * P
+        Mhat = _mc_hat(model, _am(M_c))[0]
         Khat = -(B.transpose() * Mhat * A) * arb(float(kappa))
         R = np.asarray(R, dtype=np.float64)
         if bool(np.all(R == np.diag(np.diag(R)))):
@@ -938,9 +931,34 @@ def theta_min_upper(model: Any, M_c: Any, kappa: float, Q: Any, R: Any, *, prec:
         return _lmax(T)[1]
 
 
-def rounded_down(x: Any, *, prec: int = DEFAULT_PRECISION) -> float:
-    """The largest float certainly <= the ball ``x``."""
-    return _lo(x)
+def _mc_hat(model: Any, Mc: Any) -> tuple[Any, Any, Any, Any]:
+    """(M_c_hat, E_p, L, P) in balls, for M_c given as a ball matrix."""
+    flint = _flint()
+    Ep = flint.arb_mat(12, 3)
+    for i in range(3):
+        Ep[i, i] = 1
+    L = _q_to_arb(_exact_left_rows(model))
+    P = _eye(12) - Ep * L
+    Mhat = L.transpose() * (Ep.transpose() * Mc * Ep) * L + P.transpose() * Mc * P
+    return Mhat, Ep, L, P
+
+
+def projected_mc(model: Any, M_c: Any, *, prec: int = DEFAULT_PRECISION) -> FloatArray:
+    r"""The float rounding of :math:`\hat M_c = L^\top(E_p^\top M_cE_p)L + P^\top M_cP`, symmetric and read-only.
+
+    The map :math:`M_c \mapsto \hat M_c` is a projection (:math:`LE_p = I`,
+    :math:`PE_p = 0`, :math:`LP = 0`, :math:`P^2 = P`), so the proved matrix of
+    the result is the result itself up to round-off: the rigorous certificate
+    uses it as the :math:`M_c` of the MPC.  For the Lyapunov construction it
+    moves :math:`M_c` by round-off (about 1e-14); for the SDP one by the solver
+    accuracy on the unit directions (about 1e-5 on the paper's design).
+    """
+    with _precision(prec):
+        Mhat = _mc_hat(model, _am(M_c))[0]
+        m = _mid(Mhat)
+    m = 0.5 * (m + m.T)
+    m.setflags(write=False)
+    return m
 
 
 def saturation_level(rho_star: float, rows: Any, *, prec: int = DEFAULT_PRECISION) -> float:

@@ -36,9 +36,9 @@ class ConstantThrust:
         return self.fn(np.atleast_1d(np.asarray(t, dtype=float)))
 
 
-def _by_name(checks, fragment):
-    found = [c for c in checks if fragment in c.name]
-    assert len(found) == 1, [c.name for c in checks]
+def _by_key(checks, key):
+    found = [c for c in checks if c.key == key]
+    assert len(found) == 1, [c.key for c in checks]
     return found[0]
 
 
@@ -151,38 +151,39 @@ def test_hgamma_violation_is_a_failing_check_with_worst_k(paper):
     model = OuterLoopModel(drag=[0.26, 0.28, 0.42], gamma=0.5, h=0.05)
     c = certify(model, paper.margin(), dodecahedron(), per_axis_to_block(np.diag([100, 1, 1, 1] * 3)), [0.01, 0.01, 0.1], 20)
     assert not c.holds
-    hg = _by_name(c.checks, "h/gamma")
+    hg = _by_key(c.checks, "hgamma")
     assert not hg.holds and hg.margin < 0
     assert hg.value == pytest.approx(np.min(c.rho_k[1:] / c.rho_k[:-1]))
     assert c.hgamma.worst_k == int(np.argmin(c.rho_k[1:] / c.rho_k[:-1]))
-    assert not _by_name(c.checks, "rho* > 0").holds
+    assert not _by_key(c.checks, "rho_star_positive").holds
     assert math.isnan(c.L_u) and math.isnan(c.lam)
     with pytest.raises(CertificateError, match="h/gamma"):
         c.verify(strict=True)
 
 
 @pytest.mark.parametrize(
-    "change, fragment",
+    "change, key",
     [
-        (lambda c: {"M_c": c.M_c - 2 * np.eye(12)}, "M_c positive definite"),
-        (lambda c: {"M_c": np.eye(12)}, "A_d' M_c A_d - M_c"),
-        (lambda c: {"kappa": 1.5 * c.kappa_sup}, "kappa lambda_max"),
-        (lambda c: {"K": 2 * c.K}, "K = -kappa"),
-        (lambda c: {"M_q": c.M_q + np.eye(12)}, "M_q (A_d+B_d K)"),
-        (lambda c: {"L_u": 0.99 / c.u_max}, "L_u u_max > 1"),
-        (lambda c: {"lam": 0.5 * c.lam}, "lambda equals"),
-        (lambda c: {"theta": 0.9 * c.theta_min}, "Theta >="),
-        (lambda c: {"u_max": 1.1 * c.u_max}, "saturation cube"),
-        (lambda c: {"rho_k": np.r_[c.rho_k[:10], 0.5 * c.rho_k[10:]]}, "h/gamma condition"),
-        (lambda c: {"rho_k": np.r_[c.rho_k[:10], -1.0, c.rho_k[11:]]}, "reference feasible"),
+        (lambda c: {"M_c": c.M_c - 2 * np.eye(12)}, "mc_positive_definite"),
+        (lambda c: {"M_c": np.eye(12)}, "mc_lyapunov"),
+        (lambda c: {"kappa": 1.5 * c.kappa_sup}, "kappa_gain"),
+        (lambda c: {"K": 2 * c.K}, "k_definition"),
+        (lambda c: {"M_q": c.M_q + np.eye(12)}, "mq_residual"),
+        (lambda c: {"L_u": 0.99 / c.u_max}, "lu_umax"),
+        (lambda c: {"lam": 0.5 * c.lam}, "lambda_definition"),
+        (lambda c: {"theta": 0.9 * c.theta_min}, "theta"),
+        (lambda c: {"u_max": 1.1 * c.u_max}, "saturation_cube"),
+        (lambda c: {"rho_k": np.r_[c.rho_k[:10], 0.5 * c.rho_k[10:]]}, "hgamma"),
+        (lambda c: {"rho_k": np.r_[c.rho_k[:10], -1.0, c.rho_k[11:]]}, "reference_feasible"),
     ],
 )
-def test_verify_catches_each_tampered_quantity(paper_certificate, change, fragment):
+def test_verify_catches_each_tampered_quantity(paper_certificate, change, key):
     good = paper_certificate
-    assert _by_name(good.verify(), fragment).holds
+    assert _by_key(good.verify(), key).holds
     bad = dataclasses.replace(good, **change(good))
-    check = _by_name(bad.verify(), fragment)
+    check = _by_key(bad.verify(), key)
     assert not check.holds, check
+    assert check.status == "fails"
     with pytest.raises(CertificateError):
         bad.verify(strict=True)
 
@@ -197,7 +198,28 @@ def test_verify_recomputes_identically(paper_certificate):
 
 def test_lu_factor_at_most_one_fails_theorem3(paper):
     c = paper.certify(lu_factor=1.0)
-    assert not _by_name(c.checks, "L_u u_max > 1").holds  # strict inequality
+    assert not c.check("lu_umax").holds  # strict inequality
+
+
+def test_keys_are_stable_unique_snake_case(paper_certificate):
+    keys = [c.key for c in paper_certificate.checks]
+    assert len(set(keys)) == len(keys)
+    assert all(k.replace("_", "").isalnum() and k == k.lower() for k in keys)
+    assert {"kappa_gain", "hgamma", "mc_lyapunov", "spectral_radius", "theta", "lu_umax"} <= set(keys)
+
+
+def test_float_margins_are_signed_distances_with_the_tolerance_apart(paper_certificate):
+    c = paper_certificate
+    sr = c.check("spectral_radius")
+    # A_d has the eigenvalue 1 (float: 1 + round-off): the margin is that round-off, the 1e-6 is the tolerance
+    assert sr.bound == 1.0 and sr.tolerance == c.tolerances.circle
+    assert sr.margin == pytest.approx(1.0 - c.marginal.spectral_radius, abs=0) and abs(sr.margin) < 1e-12
+    lyap = c.check("mc_lyapunov")
+    assert lyap.bound == 0.0 and lyap.tolerance == c.tolerances.lyapunov and lyap.margin == -lyap.value
+    for ch in c.checks:
+        m = ch.value - ch.bound if ch.relation in (">", ">=") else ch.bound - ch.value
+        assert ch.margin == pytest.approx(m, abs=0)
+        assert ch.status == ("holds" if ch.holds else "fails") and ch.enclosure is None
 
 
 def test_check_compare_relations():
@@ -225,8 +247,12 @@ def test_to_dict_has_required_keys_and_is_json(paper_certificate):
         "rho_star", "u_max", "rho_min", "rho_tilde_plus_min", "rho_bar_plus_min", "hgamma", "checks",
     ]:
         assert key in d
-    assert set(d["hgamma"]) >= {"holds", "worst_k", "min_ratio", "bound"}
-    assert all(set(c) >= {"name", "equation", "value", "bound", "holds"} for c in d["checks"])
+    assert set(d["hgamma"]) >= {"holds", "status", "worst_k", "min_ratio", "bound"}
+    assert d["hgamma"]["status"] == "holds" and d["rigorous"] is False
+    assert all(set(c) >= {"key", "name", "equation", "value", "bound", "holds", "margin", "tolerance", "status"}
+               for c in d["checks"])
+    assert all(c["status"] == "holds" and "enclosure" not in c for c in d["checks"])
+    assert "rho_k_lower" not in d
     assert np.allclose(d["M_c"], paper_certificate.M_c)
 
 

@@ -35,8 +35,9 @@ def test_certify_json_keys(capsys):
     for key in ["A_d", "B_d", "M_c", "M_q", "K", "kappa", "kappa_sup", "L_u", "lambda", "theta",
                 "rho_star", "u_max", "rho_min", "rho_tilde_plus_min", "rho_bar_plus_min", "hgamma", "checks"]:
         assert key in d, key
-    assert set(d["hgamma"]) >= {"holds", "worst_k", "min_ratio", "bound"}
-    assert all(set(c) >= {"name", "equation", "value", "bound", "holds"} for c in d["checks"])
+    assert set(d["hgamma"]) >= {"holds", "status", "worst_k", "min_ratio", "bound"}
+    assert all(set(c) >= {"key", "name", "equation", "value", "bound", "holds", "status"} for c in d["checks"])
+    assert d["rigorous"] is False and all(c["status"] == "holds" for c in d["checks"])
 
 
 def test_file_equals_bundled(capsys):
@@ -66,6 +67,33 @@ def test_hgamma_failure_exits_1_and_names_worst_k(capsys, tmp_path):
     assert code == 1
     d = json.loads(out)
     assert d["hgamma"]["holds"] is False and isinstance(d["hgamma"]["worst_k"], int)
+
+
+def test_certify_rigorous_paper_exits_0_with_every_check_proved(capsys):
+    code, out, err = run(capsys, "certify", "--scenario", "paper", "--rigorous")
+    assert code == 0, out + err
+    assert "rigorous (ball arithmetic)" in out and "All checks proved." in out
+    assert "Proved enclosures" in out and "rho* of the true rho(j)" in out
+    code, out, _ = run(capsys, "certify", "--scenario", "paper", "--rigorous", "--json")
+    assert code == 0
+    d = json.loads(out)
+    assert d["rigorous"] is True and d["hgamma"]["status"] == "proved"
+    assert len(d["rho_k_lower"]) == len(d["rho_k_upper"]) == 520
+    assert all(c["status"] == "proved" and len(c["enclosure"]) == 2 for c in d["checks"])
+
+
+def test_certify_rigorous_refuted_exits_1_and_says_which_and_why(capsys, tmp_path):
+    text = (ROOT / "examples" / "paper.toml").read_text().replace("gamma = 0.1 ", "gamma = 0.5 ")
+    f = tmp_path / "slow_filter.toml"
+    f.write_text(text)
+    code, out, _ = run(capsys, "certify", str(f), "--rigorous")
+    assert code == 1
+    assert "NOT PROVED" in out
+    assert "hgamma: refuted: enclosure [" in out and "refuted at k = 0" in out
+    code, out, _ = run(capsys, "certify", str(f), "--rigorous", "--json")
+    assert code == 1
+    d = json.loads(out)
+    assert d["hgamma"]["status"] == "refuted" and d["hgamma"]["refuted_k"]
 
 
 @pytest.mark.parametrize(

@@ -31,7 +31,8 @@ def test_report_without_simulation(paper, tmp_path):
     md, html = rep.markdown.read_text(), rep.html.read_text()
     cert = paper.certify()
     for c in cert.checks:
-        assert c.name in md
+        assert c.name in md and c.key in md
+    assert "| status |" in md and "tolerance" in md
     for symbol in ["rho*", "kappa", "L_u", "lambda", "Theta", "eq. (lambda eq)", "eq. (theta)", "eq. (h/gam cons)"]:
         assert symbol in md, symbol
     assert "worst" in md and str(cert.hgamma.worst_k) in md

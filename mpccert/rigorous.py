@@ -830,6 +830,7 @@ def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any
         else "Theta >= lambda_max(Q + lambda_max(R) K' K) (R not diagonal)"
     )
     exact = lambda x: (float(x), float(x))  # noqa: E731
+    undefined = "" if c.bounds.rho_star > 0 else "u_max, L_u and lambda are undefined because rho* <= 0"
     checks = (
         _check("spectral_radius", "spectral radius of A_d <= 1", "footnote 1 (marginal stability)",
                exact(1.0) if struct_ok else (-math.inf, math.inf), "<=", 1.0,
@@ -873,11 +874,11 @@ def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any
         _check("rho_star_definition", "stored rho* <= eq. (R*) on the imposed radii", "Lemma 4, eq. (R star bound)",
                (float(c.bounds.rho_star),) * 2, "<=", 0.5 * (imp[0] + imp[1]), margin=rs_margin),
         _check("saturation_cube", "saturation cube inside U'' (gauge of its vertex / rho*)", "Theorem 3 proof, Lemma 4",
-               cube[0], "<=", 1.0, margin=cube[1]),
-        _check("lu_umax", "L_u u_max > 1", "Theorem 3", lu_enc, ">", 1.0),
+               cube[0], "<=", 1.0, margin=cube[1], note=undefined),
+        _check("lu_umax", "L_u u_max > 1", "Theorem 3", lu_enc, ">", 1.0, note=undefined),
         _check("lambda_definition", "lambda equals eq. (lambda eq) (relative deviation)", "eq. (lambda eq)", lam_dev,
                "<=", 0.0, tolerance=tol.definition,
-               note=f"lambda of eq. (lambda eq) in [{_fmt(lam_enc[0])}, {_fmt(lam_enc[1])}]"),
+               note=undefined or f"lambda of eq. (lambda eq) in [{_fmt(lam_enc[0])}, {_fmt(lam_enc[1])}]"),
         _check(
             "theta", th_name, "eq. (theta)", (float(c.theta),) * 2, ">=", 0.5 * (th[0] + th[1]),
             margin=(_lo(arb(float(c.theta)) - arb(th[1])) if math.isfinite(th[1]) else -math.inf,

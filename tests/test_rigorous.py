@@ -17,7 +17,16 @@ import numpy as np
 import pytest
 from flint import arb, arb_mat
 
-from mpccert import InvalidParameterError, OuterLoopModel, RigorousProof, certify, rho_star
+from mpccert import (
+    FlatReference,
+    InvalidParameterError,
+    OuterLoopModel,
+    RigorousProof,
+    ThrustMargin,
+    certify,
+    dodecahedron,
+    rho_star,
+)
 from mpccert import rigorous as rg
 from mpccert.certificate import Check, _certify
 
@@ -260,6 +269,27 @@ def test_lu_factor_one_is_refuted_strict_inequality(paper):
     assert ch.status in ("refuted", "undecided") and not ch.holds
     if ch.status == "refuted":
         assert ch.enclosure[1] <= 0
+
+
+def test_narrow_thrust_dip_between_samples_passes_the_float_certificate_but_is_refuted(paper):
+    """A dip of T_bar 1e-4 s wide between two float samples: the float certificate holds, the rigorous one refutes.
+
+    z = -10 - 2w^2 exp(-((t-t0)/w)^2) takes T_bar down by ~4 m/s^2 at t0, midway between samples of
+    interval 5; rho(5) drops from 8.8 to ~4.8, so rho(5)/rho(4) falls below e^{-h/gamma}(1+h/gamma): refuted at k = 4.
+    """
+    h, w = 0.05, 1e-4
+    t0 = 0.25 + 10.5 * h / 31
+    ref = FlatReference(["0", "0", f"-10 - {2.0 * w * w!r}*exp(-((t - {t0!r})/{w!r})**2)"], drag=[0.26, 0.28, 0.42])
+    margin = ThrustMargin(ref, 30.0, 1.0, h, duration=1.0, horizon=5)
+    model = OuterLoopModel(drag=[0.26, 0.28, 0.42], gamma=0.1, h=h)
+    flt = certify(model, margin, dodecahedron(), np.eye(12), np.eye(3))
+    assert flt.holds  # the samples never see the dip
+    rig = certify(model, margin, dodecahedron(), np.eye(12), np.eye(3), rigorous=True)
+    assert not rig.holds
+    assert rig.check("hgamma").status == "refuted" and rig.proof.hgamma_refuted == (4,)
+    assert rig.rho_k_upper[5] < flt.rho_k[5] - 3.5
+    assert rig.check("rho_star_positive").status == "refuted"
+    assert "undefined because rho* <= 0" in rig.check("lu_umax").reason
 
 
 # ---------------------------------------------------------------- falsification: broken hypotheses

@@ -445,6 +445,47 @@ def _r_ball(model_h: float, model_gamma: float) -> Any:
     return arb(float(model_h)) / arb(float(model_gamma))
 
 
+# Vectorised interval arithmetic on float arrays.  Every IEEE operation in
+# round-to-nearest is within half an ulp of the exact result on its float
+# operands, so stepping each result one ulp outward (np.nextafter) encloses
+# it.  Used for the O(K+N) sequence computations, where a Python loop over
+# Arb balls would cost seconds for an hour-long run.
+def _down(x: FloatArray) -> FloatArray:
+    return np.nextafter(x, -np.inf)
+
+
+def _up(x: FloatArray) -> FloatArray:
+    return np.nextafter(x, np.inf)
+
+
+def _iv_mul_pos(c_lo: float, c_hi: float, x_lo: FloatArray, x_hi: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """[c_lo, c_hi] * [x_lo, x_hi] for 0 < c_lo <= c_hi, outward."""
+    cands = (c_lo * x_lo, c_lo * x_hi, c_hi * x_lo, c_hi * x_hi)
+    return _down(np.minimum.reduce(cands)), _up(np.maximum.reduce(cands))
+
+
+def _iv_div_pos(x_lo: FloatArray, x_hi: FloatArray, d_lo: Any, d_hi: Any) -> tuple[FloatArray, FloatArray]:
+    """[x_lo, x_hi] / [d_lo, d_hi] for 0 < d_lo <= d_hi (scalars or arrays), outward."""
+    cands = (x_lo / d_lo, x_lo / d_hi, x_hi / d_lo, x_hi / d_hi)
+    return _down(np.minimum.reduce(cands)), _up(np.maximum.reduce(cands))
+
+
+def _term(nxt_lo: FloatArray, nxt_hi: FloatArray, cur_lo: FloatArray, cur_hi: FloatArray,
+          q: tuple[float, float], d: tuple[float, float]) -> tuple[FloatArray, FloatArray]:
+    """Enclosure of (rho(k+1) - q rho(k)) / d for rho(k+1) in [nxt], rho(k) in [cur], q and d positive intervals."""
+    p_lo, p_hi = _iv_mul_pos(q[0], q[1], cur_lo, cur_hi)
+    n_lo, n_hi = _down(nxt_lo - p_hi), _up(nxt_hi - p_lo)
+    return _iv_div_pos(n_lo, n_hi, d[0], d[1])
+
+
+def _constants(h: float, gamma: float, prec: int) -> dict[str, tuple[float, float]]:
+    """alpha, alpha + beta, 1 - alpha, 1 - alpha - beta (the last two positive) as float intervals."""
+    with _precision(prec):
+        alpha, ab, one_a, one_ab = _coefficient_balls(_r_ball(h, gamma))
+        return {k: (_lo(v), _hi(v)) for k, v in
+                (("alpha", alpha), ("ab", ab), ("one_a", one_a), ("one_ab", one_ab))}
+
+
 def rho_star_enclosure(
     rho_lower: Any, rho_upper: Any, h: float, gamma: float, *, prec: int = DEFAULT_PRECISION
 ) -> dict[str, tuple[float, float]]:
@@ -456,6 +497,9 @@ def rho_star_enclosure(
         Proved bounds :math:`\underline\rho(j) \le \rho(j) \le \bar\rho(j)`.
     h, gamma : float
         Sampling period and filter time constant (the exact reals of these floats).
+    prec : int, optional
+        Precision [bits] of the enclosures of :math:`\alpha, \beta`; the
+        sequence arithmetic is in floats rounded outward.
 
     Returns
     -------
@@ -466,59 +510,49 @@ def rho_star_enclosure(
         three terms of eq. (R star bound) on :math:`\underline\rho`
         (``"tilde"``, ``"bar"``, ``"min"``).
     """
-    arb = _flint().arb
     lo, hi = _check_rho(rho_lower, rho_upper)
-    with _precision(prec):
-        alpha, ab, one_a, one_ab = _coefficient_balls(_r_ball(h, gamma))
-        L = [arb(float(v)) for v in lo]
-        U = [arb(float(v)) for v in hi]
-
-        def enclose_min(balls: Sequence[Any]) -> tuple[float, float]:
-            return min(_lo(x) for x in balls), min(_hi(x) for x in balls)
-
-        # imposed: the sequence rho_lower itself
-        imp_t = [(L[k + 1] - ab * L[k]) / one_ab for k in range(len(L) - 1)]
-        imp_b = [(L[k + 1] - alpha * L[k]) / one_a for k in range(len(L) - 1)]
-        tilde, bar, mn = enclose_min(imp_t), enclose_min(imp_b), enclose_min(L)
-        imposed = (min(tilde[0], bar[0], mn[0]), min(tilde[1], bar[1], mn[1]))
-        # true: each term is increasing in rho(k+1) and decreasing in rho(k)
-        lo_t = [(L[k + 1] - ab * U[k]) / one_ab for k in range(len(L) - 1)]
-        hi_t = [(U[k + 1] - ab * L[k]) / one_ab for k in range(len(L) - 1)]
-        lo_b = [(L[k + 1] - alpha * U[k]) / one_a for k in range(len(L) - 1)]
-        hi_b = [(U[k + 1] - alpha * L[k]) / one_a for k in range(len(L) - 1)]
-        true_lo = min(min(_lo(x) for x in lo_t), min(_lo(x) for x in lo_b), float(np.min(lo)))
-        true_hi = min(min(_hi(x) for x in hi_t), min(_hi(x) for x in hi_b), float(np.min(hi)))
-    return {"imposed": imposed, "true": (true_lo, true_hi), "tilde": tilde, "bar": bar, "min": mn}
+    c = _constants(h, gamma, prec)
+    L1, L0, U1, U0 = lo[1:], lo[:-1], hi[1:], hi[:-1]
+    # imposed: the sequence rho_lower itself (point values)
+    t_lo, t_hi = _term(L1, L1, L0, L0, c["ab"], c["one_ab"])
+    b_lo, b_hi = _term(L1, L1, L0, L0, c["alpha"], c["one_a"])
+    tilde = (float(t_lo.min()), float(t_hi.min()))
+    bar = (float(b_lo.min()), float(b_hi.min()))
+    mn = (float(lo.min()), float(lo.min()))
+    imposed = (min(tilde[0], bar[0], mn[0]), min(tilde[1], bar[1], mn[1]))
+    # true: any sequence between the bounds
+    tt_lo, tt_hi = _term(L1, U1, L0, U0, c["ab"], c["one_ab"])
+    bt_lo, bt_hi = _term(L1, U1, L0, U0, c["alpha"], c["one_a"])
+    true = (min(float(tt_lo.min()), float(bt_lo.min()), float(lo.min())),
+            min(float(tt_hi.min()), float(bt_hi.min()), float(hi.min())))
+    return {"imposed": imposed, "true": true, "tilde": tilde, "bar": bar, "min": mn}
 
 
-def _hgamma(lo: FloatArray, hi: FloatArray, h: float, gamma: float) -> dict[str, Any]:
+def _hgamma(lo: FloatArray, hi: FloatArray, h: float, gamma: float, prec: int = DEFAULT_PRECISION) -> dict[str, Any]:
     """Eq. (h/gam cons) at every k on the enclosure [lo, hi] of rho."""
-    arb = _flint().arb
-    c = (-_r_ball(h, gamma)).exp() * (1 + _r_ball(h, gamma))
-    m_lo, m_hi = math.inf, math.inf
-    undecided, refuted = [], []
-    for k in range(lo.size - 1):
-        nl, nh, cl, ch = arb(float(lo[k + 1])), arb(float(hi[k + 1])), arb(float(lo[k])), arb(float(hi[k]))
-        # proved at k: lower(k+1) > c upper(k); refuted: upper(k+1) < c lower(k)
-        prove = nl - c * ch
-        refute = nh - c * cl
-        if prove > 0:
-            pass
-        elif refute < 0:
-            refuted.append(k)
-        else:
-            undecided.append(k)
-        if lo[k] > 0:
-            r_lo = _lo(nl / ch - c)
-            r_hi = _hi(nh / cl - c)
-        else:  # rho(k) may be <= 0: the ratio is undefined
-            r_lo, r_hi = -math.inf, math.inf
-        m_lo, m_hi = min(m_lo, r_lo), min(m_hi, r_hi)
+    with _precision(prec):
+        cb = (-_r_ball(h, gamma)).exp() * (1 + _r_ball(h, gamma))
+        c = (_lo(cb), _hi(cb))
+    L1, L0, U1, U0 = lo[1:], lo[:-1], hi[1:], hi[:-1]
+    # proved at k: lower(k+1) > c upper(k); refuted: upper(k+1) < c lower(k)
+    prove_lo = _down(L1 - _up(np.maximum(c[0] * U0, c[1] * U0)))
+    refute_hi = _up(U1 - _down(np.minimum(c[0] * L0, c[1] * L0)))
+    proved = prove_lo > 0
+    refuted = ~proved & (refute_hi < 0)
+    undecided = ~proved & ~refuted
+    # the ratio rho(k+1)/rho(k) - c, where rho(k) > 0 is proved
+    pos = L0 > 0
+    r_lo = np.full(L0.shape, -np.inf)
+    r_hi = np.full(L0.shape, np.inf)
+    if np.any(pos):
+        q_lo, q_hi = _iv_div_pos(L1[pos], U1[pos], L0[pos], U0[pos])
+        r_lo[pos] = _down(q_lo - c[1])
+        r_hi[pos] = _up(q_hi - c[0])
     return {
-        "margin": (m_lo, m_hi),
-        "bound": (_lo(c), _hi(c)),
-        "undecided": tuple(undecided),
-        "refuted": tuple(refuted),
+        "margin": (float(r_lo.min()), float(r_hi.min())),
+        "bound": c,
+        "undecided": tuple(int(k) for k in np.flatnonzero(undecided)),
+        "refuted": tuple(int(k) for k in np.flatnonzero(refuted)),
     }
 
 
@@ -779,7 +813,7 @@ def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any
         lo_seq = np.asarray(c.rho_k, dtype=np.float64)
         hi_seq = np.asarray(c.rho_k_upper, dtype=np.float64)
         rs = rho_star_enclosure(lo_seq, hi_seq, model.h, model.gamma, prec=prec)
-        hg = _hgamma(lo_seq, hi_seq, model.h, model.gamma)
+        hg = _hgamma(lo_seq, hi_seq, model.h, model.gamma, prec)
         rho_min_enc = (float(np.min(lo_seq)), float(np.min(hi_seq)))
         stored = arb(float(c.bounds.rho_star))
         imp = rs["imposed"]

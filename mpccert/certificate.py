@@ -416,7 +416,8 @@ class Certificate:
         if self.rigorous:
             from .rigorous import rigorous_checks
 
-            checks = rigorous_checks(self)[0]
+            prec = getattr(self.proof, "precision", None)
+            checks = rigorous_checks(self, **({"prec": prec} if prec else {}))[0]
         else:
             checks = _evaluate_checks(self)
         failed = [c for c in checks if not c.holds]

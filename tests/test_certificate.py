@@ -309,3 +309,25 @@ def test_fake_reference_certificate_with_constant_thrust():
     # constant rho: rho~+ = rho-+ = rho, so rho* = rho
     assert c.rho_star == pytest.approx(10.0)
     assert c.holds
+
+
+# ---------------------------------------------------------------- closed-loop checks
+
+
+def test_closed_loop_margins_are_signed_distances_with_the_allowance_apart(paper, paper_certificate):
+    """SimulationResult.checks(): margin = distance to the exact bound, the solver allowance is the tolerance."""
+    from mpccert import TrackingMPC, initial_error_at_rest, simulate_outer_loop
+
+    r = simulate_outer_loop(TrackingMPC(paper_certificate), paper.reference(), paper.margin(),
+                            initial_error_at_rest(paper.reference()), controller="c-mpc", steps=30)
+    checks = {c.key: c for c in r.checks(constraint_tol=1e-6)}
+    ball = checks["ball_inter_sample"]
+    assert ball.bound == 0.0 and ball.tolerance == 1e-6 and ball.margin == r.min_ball_margin
+    assert ball.holds == (r.min_ball_margin >= -1e-6)
+    tmin = checks["thrust_min"]
+    assert tmin.bound == r.delta and tmin.margin == pytest.approx(r.min_thrust - r.delta, abs=0)
+    dec = checks["cost_decrease"]
+    assert dec.bound == 0.0 and dec.tolerance == 1.0 and dec.margin == -dec.value
+    # demanding clearance (a negative allowance) on an active constraint fails, as a distance would say
+    strict = {c.key: c for c in r.checks(constraint_tol=-1e-3)}["polytope_inter_sample"]
+    assert strict.holds == (r.min_polytope_margin >= 1e-3)

@@ -22,6 +22,10 @@ Quantities and their equations:
 ``lam``                eq. (lambda eq)
 ``theta``              eq. (theta)
 =====================  =================================================
+
+``certify(..., rigorous=True)`` proves every check in ball arithmetic
+instead (:mod:`mpccert.rigorous`): each :class:`Check` then has a status
+``"proved"``/``"refuted"``/``"undecided"`` and an enclosure of its margin.
 """
 
 from __future__ import annotations
@@ -62,9 +66,6 @@ FloatArray = npt.NDArray[np.float64]
 Relation = Literal["<", "<=", ">", ">="]
 
 
-Status = Literal["holds", "fails", "proved", "refuted", "undecided"]
-
-
 def _slug(name: str) -> str:
     """A snake_case key from a check's name (for checks built without an explicit key)."""
     return "_".join(re.findall(r"[a-z0-9]+", name.lower()))[:60] or "check"
@@ -92,7 +93,8 @@ class Check:
         ``tolerance``).
     key : str
         A stable snake_case identifier (e.g. ``"kappa_gain"``), the same in
-        float and rigorous mode; select checks by it, not by their name.
+        float and rigorous mode (rigorous mode adds ``"mc_hat_distance"``);
+        select checks by it (:meth:`Certificate.check`), not by their name.
     tolerance : float
         Numerical allowance: the check holds when ``margin >= -tolerance``
         (``> -tolerance`` for a strict relation).  0 for an exact

@@ -43,6 +43,7 @@ from .mpc import CONTROLLERS, MPCStep, TrackingMPC, controller_certificate
 from .quadrotor import QuadrotorParameters
 from .reference import FlatReference
 from .report import write_report
+from .rigorous import RigorousProof
 from .scenario import Scenario, load_scenario, paper_scenario
 from .simulate import SimulationResult, initial_error_at_rest, simulate_outer_loop
 from .stability import (
@@ -109,6 +110,7 @@ __all__ = [
     "rho_star",
     "RhoEnclosure",
     "RhoStar",
+    "RigorousProof",
     "Scenario",
     "ScenarioError",
     "sdp_mc",

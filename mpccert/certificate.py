@@ -22,14 +22,20 @@ Quantities and their equations:
 ``lam``                eq. (lambda eq)
 ``theta``              eq. (theta)
 =====================  =================================================
+
+``certify(..., rigorous=True)`` proves every check in ball arithmetic
+instead (:mod:`mpccert.rigorous`): each :class:`Check` then has a status
+``"proved"``/``"refuted"``/``"undecided"`` and an enclosure of its margin.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any, Literal
 
 import numpy as np
@@ -60,6 +66,11 @@ FloatArray = npt.NDArray[np.float64]
 Relation = Literal["<", "<=", ">", ">="]
 
 
+def _slug(name: str) -> str:
+    """A snake_case key from a check's name (for checks built without an explicit key)."""
+    return "_".join(re.findall(r"[a-z0-9]+", name.lower()))[:60] or "check"
+
+
 @dataclass(frozen=True)
 class Check:
     """One hypothesis or inequality of the paper, evaluated for a design.
@@ -73,12 +84,33 @@ class Check:
     value, bound : float
         The two sides: the check is ``value <relation> bound``.
     relation : {"<", "<=", ">", ">="}
-        Checks that a stored quantity equals its definition compare the
-        relative deviation with a tolerance (``"<="``).
     holds : bool
+        ``status`` is ``"holds"`` (float mode) or ``"proved"`` (rigorous mode).
     margin : float
-        How much room is left, positive when the check holds
-        (``bound - value`` for ``<``/``<=``, ``value - bound`` for ``>``/``>=``).
+        Signed distance to the bound, positive when the inequality holds
+        exactly: ``bound - value`` for ``<``/``<=``, ``value - bound`` for
+        ``>``/``>=``.  A numerical allowance is never folded into it (see
+        ``tolerance``).
+    key : str
+        A stable snake_case identifier (e.g. ``"kappa_gain"``), the same in
+        float and rigorous mode (rigorous mode adds ``"mc_hat_distance"``);
+        select checks by it (:meth:`Certificate.check`), not by their name.
+    tolerance : float
+        Numerical allowance: the check holds when ``margin >= -tolerance``
+        (``> -tolerance`` for a strict relation).  0 for an exact
+        inequality.  A negative value demands clearance (the PBH margin must
+        exceed round-off).
+    status : {"holds", "fails", "proved", "refuted", "undecided"}
+        Float mode: ``"holds"``/``"fails"``.  Rigorous mode (see
+        :mod:`mpccert.rigorous`): ``"proved"`` when the whole enclosure of the
+        margin satisfies the relation, ``"refuted"`` when none of it does,
+        ``"undecided"`` otherwise.
+    enclosure : (float, float) or None
+        Rigorous mode: an interval ``[lo, hi]`` proved to contain the exact
+        margin.  ``None`` in float mode.
+    reason : str
+        Rigorous mode: why the status is what it is (empty when proved
+        without remark).
     """
 
     name: str
@@ -88,24 +120,46 @@ class Check:
     relation: Relation
     holds: bool
     margin: float
+    key: str = ""
+    tolerance: float = 0.0
+    status: str = ""
+    enclosure: tuple[float, float] | None = None
+    reason: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.key:
+            object.__setattr__(self, "key", _slug(self.name))
+        if not self.status:
+            object.__setattr__(self, "status", "holds" if self.holds else "fails")
 
     @staticmethod
-    def compare(name: str, equation: str, value: float, relation: Relation, bound: float) -> "Check":
-        """Build a check from its two sides and relation."""
-        value, bound = float(value), float(bound)
-        holds = {
-            "<": value < bound,
-            "<=": value <= bound,
-            ">": value > bound,
-            ">=": value >= bound,
-        }[relation]
+    def compare(
+        name: str,
+        equation: str,
+        value: float,
+        relation: Relation,
+        bound: float,
+        *,
+        key: str = "",
+        tolerance: float = 0.0,
+    ) -> "Check":
+        """Build a float-mode check from its two sides, relation and allowance.
+
+        The margin is the signed distance ``bound - value`` (``value - bound``
+        for ``>``/``>=``); the check holds when ``margin >= -tolerance``
+        (strict relations: ``margin > -tolerance``).  A NaN side fails.
+        """
+        value, bound, tolerance = float(value), float(bound), float(tolerance)
         margin = value - bound if relation in (">", ">=") else bound - value
+        strict = relation in ("<", ">")
         # NaN compares False: an undefined quantity is a check that fails.
-        return Check(name, equation, value, bound, relation, bool(holds), float(margin))
+        holds = margin > -tolerance if strict else margin >= -tolerance
+        return Check(name, equation, value, bound, relation, bool(holds), float(margin), key=key, tolerance=tolerance)
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict with keys name, equation, value, bound, relation, holds, margin."""
-        return {
+        """A JSON-ready dict: key, name, equation, value, bound, relation, holds, margin, tolerance, status (and enclosure, reason in rigorous mode)."""
+        d: dict[str, Any] = {
+            "key": self.key,
             "name": self.name,
             "equation": self.equation,
             "value": _num(self.value),
@@ -113,7 +167,13 @@ class Check:
             "relation": self.relation,
             "holds": self.holds,
             "margin": _num(self.margin),
+            "tolerance": _num(self.tolerance),
+            "status": self.status,
         }
+        if self.enclosure is not None:
+            d["enclosure"] = [_num(self.enclosure[0]), _num(self.enclosure[1])]
+            d["reason"] = self.reason
+        return d
 
 
 @dataclass(frozen=True)
@@ -254,6 +314,16 @@ class Certificate:
     tolerances : Tolerances
     timings : dict
         Wall time [s] of each stage.
+    rigorous : bool
+        Built with ``certify(..., rigorous=True)``: every check carries a
+        status ``"proved"``/``"refuted"``/``"undecided"`` and an enclosure
+        of its margin (:mod:`mpccert.rigorous`); :attr:`rho_k` holds the
+        proved lower bounds :math:`\underline\rho(j)` the MPC imposes.
+    rho_k_upper : (K+N,) ndarray or None
+        Rigorous mode: the proved upper bounds :math:`\bar\rho(j)`.
+    proof : RigorousProof or None
+        Rigorous mode: the enclosures behind the checks
+        (:class:`~mpccert.rigorous.RigorousProof`).
     """
 
     model: OuterLoopModel
@@ -284,6 +354,9 @@ class Certificate:
     tolerances: Tolerances
     checks: tuple[Check, ...] = field(default=())
     timings: dict[str, float] = field(default_factory=dict)
+    rigorous: bool = False
+    rho_k_upper: FloatArray | None = None
+    proof: Any = None
 
     # ------------------------------------------------------------ shortcuts
     @property
@@ -303,7 +376,7 @@ class Certificate:
 
     @property
     def holds(self) -> bool:
-        """Every check holds: the design carries the guarantees of Theorem 3."""
+        """Every check holds (rigorous mode: is proved): the design carries the guarantees of Theorem 3."""
         return all(c.holds for c in self.checks)
 
     @property
@@ -342,26 +415,63 @@ class Certificate:
         -------
         tuple of Check
         """
-        checks = _evaluate_checks(self)
+        if self.rigorous:
+            from .rigorous import rigorous_checks
+
+            prec = getattr(self.proof, "precision", None)
+            checks = rigorous_checks(self, **({"prec": prec} if prec else {}))[0]
+        else:
+            checks = _evaluate_checks(self)
         failed = [c for c in checks if not c.holds]
         if strict and failed:
             lines = "; ".join(
+                f"{c.name} [{c.equation}]: {c.status}: {c.reason}" if c.enclosure is not None else
                 f"{c.name} [{c.equation}]: {c.value:.6g} {c.relation} {c.bound:.6g} fails by {-c.margin:.3g}"
+                + (f" (tolerance {c.tolerance:g})" if c.tolerance else "")
                 for c in failed
             )
             raise CertificateError(f"{len(failed)} check(s) fail: {lines}")
         return checks
 
     # ------------------------------------------------------------- renderings
+    def check(self, key: str) -> Check:
+        """The check with the given :attr:`Check.key` (e.g. ``"kappa_gain"``)."""
+        for c in self.checks:
+            if c.key == key:
+                return c
+        raise InvalidParameterError(
+            f"no check with key {key!r}; the keys are {[c.key for c in self.checks]}."
+        )
+
+    @property
+    def not_proved(self) -> tuple[Check, ...]:
+        """Rigorous mode: the checks refuted or undecided (same as :attr:`failed`)."""
+        return self.failed
+
     def to_dict(self) -> dict[str, Any]:
         r"""Every quantity and check as JSON-ready Python objects.
 
         Arrays become nested lists; an undefined number (NaN, e.g. ``L_u``
-        when :math:`\rho^* \le 0`) becomes ``None`` (JSON ``null``).
+        when :math:`\rho^* \le 0`) becomes ``None`` (JSON ``null``).  A
+        rigorous certificate adds ``"rigorous": true``, per check
+        ``"status"``, ``"enclosure"`` and ``"reason"``, ``"rho_k_lower"`` and
+        ``"rho_k_upper"``, and ``"proof"`` (the enclosures of
+        :class:`~mpccert.rigorous.RigorousProof`).
         """
         b = self.bounds
-        return _jsonable({
+        hg_check = next((c for c in self.checks if c.key == "hgamma"), None)
+        hgamma = {
+            "holds": self.hgamma.holds if hg_check is None else hg_check.holds,
+            "status": ("holds" if self.hgamma.holds else "fails") if hg_check is None else hg_check.status,
+            "worst_k": self.hgamma.worst_k,
+            "min_ratio": self.hgamma.min_ratio,
+            "bound": self.hgamma.bound,
+            "margin": self.hgamma.margin,
+            "violations": len(self.hgamma.violations),
+        }
+        out: dict[str, Any] = {
             "holds": self.holds,
+            "rigorous": self.rigorous,
             "polytope": self.polytope.name,
             "mc_method": self.mc.method,
             "h": self.model.h,
@@ -390,17 +500,18 @@ class Certificate:
             "lambda": self.lam,
             "theta": self.theta,
             "theta_min": self.theta_min,
-            "hgamma": {
-                "holds": self.hgamma.holds,
-                "worst_k": self.hgamma.worst_k,
-                "min_ratio": self.hgamma.min_ratio,
-                "bound": self.hgamma.bound,
-                "margin": self.hgamma.margin,
-                "violations": len(self.hgamma.violations),
-            },
+            "hgamma": hgamma,
             "checks": [c.to_dict() for c in self.checks],
             "timings": dict(self.timings),
-        })
+        }
+        if self.rigorous:
+            hgamma["undecided_k"] = list(self.proof.hgamma_undecided)
+            hgamma["refuted_k"] = list(self.proof.hgamma_refuted)
+            hgamma["margin_enclosure"] = list(self.proof.hgamma_margin)
+            out["rho_k_lower"] = self.rho_k.tolist()
+            out["rho_k_upper"] = self.rho_k_upper.tolist() if self.rho_k_upper is not None else None
+            out["proof"] = self.proof.to_dict()
+        return _jsonable(out)
 
     def to_json(self, *, indent: int | None = 2) -> str:
         """:meth:`to_dict` as a JSON string."""
@@ -429,11 +540,29 @@ class Certificate:
             ("min_k rho(k+1)/rho(k)", "eq. (h/gam cons)", self.hgamma.min_ratio),
         ]
 
+    def enclosures(self) -> list[tuple[str, str, tuple[float, float]]]:
+        """Rigorous mode: (quantity, paper equation, (lo, hi)) of the proved enclosures; empty in float mode."""
+        if not self.rigorous:
+            return []
+        p = self.proof
+        return [
+            ("rho* on the imposed radii rho_lower(j)", "eq. (R*)", p.rho_star_imposed),
+            ("rho* of the true rho(j)", "eq. (R*)", p.rho_star_true),
+            ("kappa lambda_max(B_d' M_c_hat B_d)", "eq. (kappa)", p.kappa_lambda),
+            ("lambda (exact M_c_hat, M_q_hat)", "eq. (lambda eq)", p.lam),
+            ("Theta_min", "eq. (theta)", p.theta_min),
+            ("h/gamma margin min_k rho(k+1)/rho(k) - bound", "eq. (h/gam cons)", p.hgamma_margin),
+            ("||M_c - M_c_hat||_2", "eq. (Mc)", p.M_c_distance),
+            ("lambda_min(V'(M_c - A_d' M_c A_d)V)", "eq. (Mc)", p.stable_part),
+            ("spectral radius of A_d + B_d K", "eq. (Mq)", p.closed_loop_radius),
+        ]
+
     def to_text(self) -> str:
         """A readable plain-text table of the quantities and the checks."""
+        mode = ", rigorous (ball arithmetic)" if self.rigorous else ""
         lines = [
             f"mpccert certificate: polytope {self.polytope.name}, M_c by {self.mc.method}, "
-            f"h = {self.model.h:g} s, gamma = {self.model.gamma:g} s, N = {self.horizon}",
+            f"h = {self.model.h:g} s, gamma = {self.model.gamma:g} s, N = {self.horizon}{mode}",
             "",
             "Quantities",
         ]
@@ -444,37 +573,67 @@ class Certificate:
             f"  {'h/gamma worst k':<{width}}  {self.hgamma.worst_k:>14d}   "
             f"t = {self.hgamma.worst_k * self.model.h:g} s"
         )
+        if self.rigorous:
+            lines += ["", "Proved enclosures"]
+            ew = max(len(e[0]) for e in self.enclosures())
+            for sym, eq, (lo, hi) in self.enclosures():
+                lines.append(f"  {sym:<{ew}}  [{lo:.12g}, {hi:.12g}]   {eq}")
         lines += ["", "Checks"]
         nw = max(len(c.name) for c in self.checks)
         for c in self.checks:
-            mark = "ok  " if c.holds else "FAIL"
+            mark = {"holds": "ok  ", "fails": "FAIL", "proved": "proved   ", "refuted": "REFUTED  ",
+                    "undecided": "UNDECIDED"}[c.status]
             value = f"{c.value:>12.6g}" if math.isfinite(c.value) else f"{'undefined':>12}"
-            margin = f"{c.margin:>11.4g}" if math.isfinite(c.margin) else f"{'n/a':>11}"
+            if c.enclosure is not None:
+                lo, hi = c.enclosure
+                margin = f"in [{lo:.4g}, {hi:.4g}]"
+            else:
+                margin = f"{c.margin:>11.4g}" if math.isfinite(c.margin) else f"{'n/a':>11}"
+            tol_s = f" (tolerance {c.tolerance:g})" if c.tolerance else ""
             lines.append(
                 f"  {mark} {c.name:<{nw}}  {value} {c.relation:>2} {c.bound:<12.6g}"
-                f" margin {margin}   {c.equation}"
+                f" margin {margin}{tol_s}   {c.equation}"
             )
+            if c.enclosure is not None and c.status != "proved":
+                lines.append(f"      {c.status}: {c.reason}")
         if not math.isfinite(self.lam):
             lines.append("  (L_u and lambda are undefined because rho* <= 0: repair the h/gamma condition first.)")
-        n_fail = len(self.failed)
-        lines += ["", "All checks hold." if n_fail == 0 else f"{n_fail} check(s) FAIL."]
+        bad = self.failed
+        if self.rigorous:
+            if not bad:
+                lines += ["", "All checks proved."]
+            else:
+                n_ref = sum(c.status == "refuted" for c in bad)
+                lines += ["", f"{len(bad)} check(s) NOT PROVED ({n_ref} refuted, {len(bad) - n_ref} undecided):"]
+                lines += [f"  {c.key}: {c.status}: {c.reason}" for c in bad]
+        else:
+            lines += ["", "All checks hold." if not bad else f"{len(bad)} check(s) FAIL."]
         return "\n".join(lines)
 
     def to_markdown(self) -> str:
         """The quantities and checks as Markdown tables."""
+        mode = ", rigorous" if self.rigorous else ""
         out = [
-            f"# Certificate ({self.polytope.name}, M_c by {self.mc.method})",
+            f"# Certificate ({self.polytope.name}, M_c by {self.mc.method}{mode})",
             "",
             "| quantity | value | paper |",
             "|---|---:|---|",
         ]
         out += [f"| {s} | {v:.6g} | {e} |" for s, e, v in self.quantities()]
-        out += ["", "| check | value | relation | bound | margin | holds | paper |", "|---|---:|:---:|---:|---:|:---:|---|"]
-        out += [
-            f"| {c.name} | {c.value:.6g} | {c.relation} | {c.bound:.6g} | {c.margin:.4g} | "
-            f"{'yes' if c.holds else '**no**'} | {c.equation} |"
-            for c in self.checks
-        ]
+        if self.rigorous:
+            out += ["", "| proved enclosure | lo | hi | paper |", "|---|---:|---:|---|"]
+            out += [f"| {s} | {lo:.12g} | {hi:.12g} | {e} |" for s, e, (lo, hi) in self.enclosures()]
+        out += ["", "| check | value | relation | bound | margin | tolerance | status | paper |",
+                "|---|---:|:---:|---:|---:|---:|:---:|---|"]
+        for c in self.checks:
+            margin = f"[{c.enclosure[0]:.4g}, {c.enclosure[1]:.4g}]" if c.enclosure is not None else f"{c.margin:.4g}"
+            status = c.status if c.holds else f"**{c.status}**"
+            if c.enclosure is not None and not c.holds:
+                status += f" ({c.reason})"
+            out.append(
+                f"| {c.name} | {c.value:.6g} | {c.relation} | {c.bound:.6g} | {margin} | "
+                f"{c.tolerance:g} | {status} | {c.equation} |"
+            )
         return "\n".join(out) + "\n"
 
 
@@ -505,26 +664,39 @@ def _evaluate_checks(c: Certificate) -> tuple[Check, ...]:
     )
     cmp = Check.compare
     return (
-        cmp("spectral radius of A_d <= 1", "footnote 1 (marginal stability)", ms.spectral_radius, "<=", 1.0 + tol.circle),
-        cmp("unit-circle eigenvalues of A_d semisimple", "footnote 1 (marginal stability)", ms.departure, "<=", tol.normality),
-        cmp("(A_d, B_d) controllable (PBH margin)", "Theorem 1, Theorem 3", ctr.pbh_margin, ">", tol.controllability),
-        cmp("M_c positive definite (lambda_min)", "eq. (Mc)", float(Mc_eig[0]), ">", 0.0),
-        cmp("A_d' M_c A_d - M_c <= 0 (relative lambda_max)", "eq. (Mc)", lyap_c, "<=", tol.lyapunov),
-        cmp("kappa lambda_max(B_d' M_c B_d) < 1", "eq. (kappa)", c.kappa * float(_sym_eig(G)[-1]), "<", 1.0),
-        cmp("K = -kappa B_d' M_c A_d (relative deviation)", "eq. (smallgain)", k_dev, "<=", tol.definition),
-        cmp("A_d + B_d K is Schur (spectral radius)", "eq. (Mq)", cl_radius, "<", 1.0),
-        cmp("M_q positive definite (lambda_min)", "eq. (Mq)", float(Mq_eig[0]), ">", 0.0),
-        cmp("(A_d+B_d K)' M_q (A_d+B_d K) - M_q = -I (relative residual)", "eq. (Mq)", mq_res, "<=", tol.lyapunov),
-        cmp("Q positive definite (lambda_min)", "Theorem 3", float(_sym_eig(c.Q)[0]), ">", 0.0),
-        cmp("R positive definite (lambda_min)", "Theorem 3", float(_sym_eig(c.R)[0]), ">", 0.0),
-        cmp("reference feasible: min_k rho(k) > 0", "eqs. (R(t)), (R(k))", float(np.min(c.rho_k)), ">", 0.0),
-        cmp("h/gamma condition: min_k rho(k+1)/rho(k) > e^{-h/gamma}(1+h/gamma)", "eq. (h/gam cons), Theorem 2", hg.min_ratio, ">", hg.bound),
-        cmp("rho* > 0", "Lemma 4, eq. (R*)", rs.rho_star, ">", 0.0),
-        cmp("stored rho* equals eq. (R*) (relative deviation)", "Lemma 4, eq. (R star bound)", rel(c.bounds.rho_star, rs.rho_star), "<=", tol.definition),
-        cmp("saturation cube inside U'' (gauge of its vertex / rho*)", "Theorem 3 proof, Lemma 4", cube_gauge / rs.rho_star if rs.rho_star > 0 else math.nan, "<=", 1.0 + tol.definition),
-        cmp("L_u u_max > 1", "Theorem 3", c.L_u * c.u_max, ">", 1.0),
-        cmp("lambda equals eq. (lambda eq) (relative deviation)", "eq. (lambda eq)", rel(c.lam, lam_def), "<=", tol.definition),
-        cmp(th_name, "eq. (theta)", c.theta, ">=", th_min),
+        cmp("spectral radius of A_d <= 1", "footnote 1 (marginal stability)", ms.spectral_radius, "<=", 1.0,
+            key="spectral_radius", tolerance=tol.circle),
+        cmp("unit-circle eigenvalues of A_d semisimple (departure from semisimple)", "footnote 1 (marginal stability)",
+            ms.departure, "<=", 0.0, key="unit_semisimple", tolerance=tol.normality),
+        cmp("(A_d, B_d) controllable (PBH margin)", "Theorem 1, Theorem 3", ctr.pbh_margin, ">", 0.0,
+            key="controllable", tolerance=-tol.controllability),
+        cmp("M_c positive definite (lambda_min)", "eq. (Mc)", float(Mc_eig[0]), ">", 0.0, key="mc_positive_definite"),
+        cmp("A_d' M_c A_d - M_c <= 0 (relative lambda_max)", "eq. (Mc)", lyap_c, "<=", 0.0,
+            key="mc_lyapunov", tolerance=tol.lyapunov),
+        cmp("kappa lambda_max(B_d' M_c B_d) < 1", "eq. (kappa)", c.kappa * float(_sym_eig(G)[-1]), "<", 1.0,
+            key="kappa_gain"),
+        cmp("K = -kappa B_d' M_c A_d (relative deviation)", "eq. (smallgain)", k_dev, "<=", 0.0,
+            key="k_definition", tolerance=tol.definition),
+        cmp("A_d + B_d K is Schur (spectral radius)", "eq. (Mq)", cl_radius, "<", 1.0, key="closed_loop_schur"),
+        cmp("M_q positive definite (lambda_min)", "eq. (Mq)", float(Mq_eig[0]), ">", 0.0, key="mq_positive_definite"),
+        cmp("(A_d+B_d K)' M_q (A_d+B_d K) - M_q = -I (relative residual)", "eq. (Mq)", mq_res, "<=", 0.0,
+            key="mq_residual", tolerance=tol.lyapunov),
+        cmp("Q positive definite (lambda_min)", "Theorem 3", float(_sym_eig(c.Q)[0]), ">", 0.0, key="q_positive_definite"),
+        cmp("R positive definite (lambda_min)", "Theorem 3", float(_sym_eig(c.R)[0]), ">", 0.0, key="r_positive_definite"),
+        cmp("reference feasible: min_k rho(k) > 0", "eqs. (R(t)), (R(k))", float(np.min(c.rho_k)), ">", 0.0,
+            key="reference_feasible"),
+        cmp("h/gamma condition: min_k rho(k+1)/rho(k) > e^{-h/gamma}(1+h/gamma)", "eq. (h/gam cons), Theorem 2",
+            hg.min_ratio, ">", hg.bound, key="hgamma"),
+        cmp("rho* > 0", "Lemma 4, eq. (R*)", rs.rho_star, ">", 0.0, key="rho_star_positive"),
+        cmp("stored rho* equals eq. (R*) (relative deviation)", "Lemma 4, eq. (R star bound)",
+            rel(c.bounds.rho_star, rs.rho_star), "<=", 0.0, key="rho_star_definition", tolerance=tol.definition),
+        cmp("saturation cube inside U'' (gauge of its vertex / rho*)", "Theorem 3 proof, Lemma 4",
+            cube_gauge / rs.rho_star if rs.rho_star > 0 else math.nan, "<=", 1.0,
+            key="saturation_cube", tolerance=tol.definition),
+        cmp("L_u u_max > 1", "Theorem 3", c.L_u * c.u_max, ">", 1.0, key="lu_umax"),
+        cmp("lambda equals eq. (lambda eq) (relative deviation)", "eq. (lambda eq)", rel(c.lam, lam_def), "<=", 0.0,
+            key="lambda_definition", tolerance=tol.definition),
+        cmp(th_name, "eq. (theta)", c.theta, ">=", th_min, key="theta"),
     )
 
 
@@ -542,6 +714,7 @@ def certify(
     lu_factor: float = 1.01,
     theta_factor: float = 1.0,
     tolerances: Tolerances | None = None,
+    rigorous: bool = False,
 ) -> Certificate:
     r"""Compute the stability certificate of Theorem 3 for a design.
 
@@ -574,6 +747,14 @@ def certify(
     theta_factor : float, optional
         :math:`\Theta/\Theta_{\min}`; default 1 (eq. theta is non-strict).
     tolerances : Tolerances, optional
+    rigorous : bool, optional
+        Prove every check in ball arithmetic (:mod:`mpccert.rigorous`):
+        statuses ``"proved"``/``"refuted"``/``"undecided"`` with enclosures
+        of the margins.  :math:`\rho(j)` is then taken from
+        ``margin.enclosure()`` (proved bounds); the MPC radii
+        :attr:`Certificate.rho_k` are the lower bounds, :math:`\rho^*` is the
+        lower end of the enclosure of eq. (R*) on them, and :math:`\Theta_{\min}`
+        a proved upper bound of eq. (theta).  Default False.
 
     Returns
     -------
@@ -584,8 +765,53 @@ def certify(
     NotMarginallyStableError, UncontrollableError
         When :math:`M_c` or :math:`M_q` cannot be computed at all.
     InvalidParameterError, DimensionError
-        For bad input.
+        For bad input, or ``rigorous=True`` with a margin that cannot
+        enclose :math:`\rho(j)`.
     """
+    if not isinstance(rigorous, bool):
+        raise InvalidParameterError(f"rigorous must be True or False; got {rigorous!r}.")
+    bounds_arg: tuple[Any, Any] | None = None
+    t_enc = 0.0
+    if rigorous:
+        if not isinstance(margin, ThrustMargin):
+            raise InvalidParameterError(f"margin must be a ThrustMargin; got {type(margin).__name__}.")
+        enclose = getattr(margin, "enclosure", None)
+        if not callable(enclose):
+            raise InvalidParameterError(
+                "rigorous=True needs proved bounds of rho(j) from ThrustMargin.enclosure(), which this "
+                "ThrustMargin does not provide."
+            )
+        t0 = time.perf_counter()
+        enc = enclose()
+        t_enc = time.perf_counter() - t0
+        bounds_arg = (enc.lower, enc.upper)
+    cert = _certify(
+        model, margin, polytope, Q, R, N, Q_layout=Q_layout, mc_method=mc_method,
+        kappa_fraction=kappa_fraction, lu_factor=lu_factor, theta_factor=theta_factor,
+        tolerances=tolerances, rho_bounds=bounds_arg, enclosure_seconds=t_enc,
+    )
+    return cert
+
+
+def _certify(
+    model: OuterLoopModel,
+    margin: ThrustMargin,
+    polytope: Polytope,
+    Q: Any,
+    R: Any,
+    N: int | None = None,
+    *,
+    Q_layout: str = "block",
+    mc_method: Literal["lyapunov", "sdp"] = "lyapunov",
+    kappa_fraction: float = 0.5,
+    lu_factor: float = 1.01,
+    theta_factor: float = 1.0,
+    tolerances: Tolerances | None = None,
+    rho_bounds: tuple[Any, Any] | None = None,
+    enclosure_seconds: float = 0.0,
+    prec: int | None = None,
+) -> Certificate:
+    """:func:`certify`; with ``rho_bounds = (lower, upper)`` the rigorous certificate on those bounds of rho(j)."""
     timings: dict[str, float] = {}
     t_all = time.perf_counter()
     if not isinstance(model, OuterLoopModel):
@@ -635,36 +861,85 @@ def certify(
     mc = compute_mc(A, mc_method, **options)
     timings["M_c"] = time.perf_counter() - t0
 
+    M_c = mc.M_c
+    if rho_bounds is not None and prec is None:
+        from .rigorous import DEFAULT_PRECISION
+
+        prec = DEFAULT_PRECISION
+    if rho_bounds is not None:
+        # Rigorous mode: the MPC uses the float rounding of the proved matrix M_c_hat, the projection of
+        # M_c onto the matrices exactly invariant on the unit directions (idempotent; see mpccert.rigorous).
+        from .rigorous import projected_mc
+
+        M_c = projected_mc(model, mc.M_c, prec=prec)
     t0 = time.perf_counter()
-    sg = small_gain(A, B, mc.M_c, kappa_fraction=kappa_fraction)
+    sg = small_gain(A, B, M_c, kappa_fraction=kappa_fraction)
     timings["K, M_q"] = time.perf_counter() - t0
 
-    rho_k = np.asarray(margin.rho_k[: margin.steps + N], dtype=np.float64).copy()
-    rho_k.setflags(write=False)
-    bounds = rho_star(rho_k, model.h_over_gamma)
-    hg = hgamma_condition(rho_k, model.h_over_gamma)
+    n_rho = margin.steps + N
     c_half = polytope.cube_halfwidth
-    u_max = bounds.rho_star * c_half
+    rho_up: FloatArray | None = None
+    if rho_bounds is None:
+        rho_k = np.asarray(margin.rho_k[:n_rho], dtype=np.float64).copy()
+        bounds = rho_star(rho_k, model.h_over_gamma)
+        u_max = bounds.rho_star * c_half
+        th_min = theta_bound(Qb, Rm, sg.K)
+        theta = theta_factor * th_min
+    else:
+        from . import rigorous as rig
+
+        prec = rig.DEFAULT_PRECISION if prec is None else int(prec)
+        lower, upper = rig._check_rho(*rho_bounds)
+        if lower.size < n_rho:
+            raise InvalidParameterError(
+                f"the rho enclosure has {lower.size} intervals; the run of {margin.steps} steps with horizon {N} "
+                f"needs {n_rho}."
+            )
+        t0 = time.perf_counter()
+        rho_k = lower[:n_rho].copy()
+        rho_up = upper[:n_rho].copy()
+        rho_up.setflags(write=False)
+        enc = rig.rho_star_enclosure(rho_k, rho_up, model.h, model.gamma, prec=prec)
+        fb = rho_star(rho_k, model.h_over_gamma)
+        # The MPC imposes rho_lower; rho* is the lower end of eq. (R*) on it (Lemma 4 holds for any smaller radius).
+        bounds = RhoStar(
+            rho_tilde_plus_min=enc["tilde"][0], rho_bar_plus_min=enc["bar"][0], rho_min=enc["min"][0],
+            rho_star=enc["imposed"][0], k_tilde=fb.k_tilde, k_bar=fb.k_bar, k_min=fb.k_min, binding=fb.binding,
+        )
+        u_max = rig.saturation_level(bounds.rho_star, polytope.rows, prec=prec)
+        th_min = rig.theta_min_upper(model, M_c, sg.kappa, Qb, Rm, prec=prec)
+        theta = rig.product_upper(theta_factor, th_min, prec=prec)
+        timings["rigorous setup"] = time.perf_counter() - t0
+    rho_k.setflags(write=False)
+    hg = hgamma_condition(rho_k, model.h_over_gamma)
     # With rho* <= 0 (the h/gamma condition fails) there is no saturation
     # level, so L_u and lambda are undefined: NaN, and their checks fail.
     L_u = lu_factor / u_max if u_max > 0 else math.nan
-    lam = lambda_value(sg.kappa, L_u, A, B, sg.M_q, mc.M_c) if u_max > 0 else math.nan
-    th_min = theta_bound(Qb, Rm, sg.K)
+    lam = lambda_value(sg.kappa, L_u, A, B, sg.M_q, M_c) if u_max > 0 else math.nan
     for arr in (Qb, Rm):
         arr.setflags(write=False)
 
-    cert = Certificate(
-        model=model, polytope=polytope, Q=Qb, R=Rm, horizon=N, M_c=mc.M_c, mc=mc,
+    contents = dict(
+        model=model, polytope=polytope, Q=Qb, R=Rm, horizon=N, M_c=M_c, mc=mc,
         kappa=sg.kappa, kappa_sup=sg.kappa_sup, kappa_fraction=kappa_fraction, K=sg.K,
         M_q=sg.M_q, rho_k=rho_k, bounds=bounds, hgamma=hg, cube_halfwidth=c_half,
-        u_max=u_max, L_u=L_u, lu_factor=lu_factor, lam=lam, theta=theta_factor * th_min,
+        u_max=u_max, L_u=L_u, lu_factor=lu_factor, lam=lam, theta=theta,
         theta_min=th_min, theta_factor=theta_factor, marginal=ms, controllable=ctr,
         tolerances=tol,
     )
+    view = SimpleNamespace(**contents, A_d=A, B_d=B, rho_k_upper=rho_up)
     t0 = time.perf_counter()
-    checks = _evaluate_checks(cert)
+    proof = None
+    if rho_bounds is None:
+        checks = _evaluate_checks(view)  # type: ignore[arg-type]
+    else:
+        from .rigorous import rigorous_checks
+
+        checks, proof = rigorous_checks(view, prec=prec)  # type: ignore[arg-type]
+        timings["rho enclosure"] = enclosure_seconds
     timings["checks"] = time.perf_counter() - t0
-    timings["total"] = time.perf_counter() - t_all
-    object.__setattr__(cert, "checks", checks)
-    object.__setattr__(cert, "timings", timings)
-    return cert
+    timings["total"] = time.perf_counter() - t_all + enclosure_seconds
+    return Certificate(
+        **contents, checks=checks, timings=timings, rigorous=rho_bounds is not None,
+        rho_k_upper=rho_up, proof=proof,
+    )

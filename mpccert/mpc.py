@@ -24,18 +24,24 @@ The terminal cost is a second-order cone and a power cone:
 :math:`\tau \ge \sigma^3` (:math:`(\tau, 1, \sigma)` in the 3-D power cone
 with exponent 1/3), with cost :math:`\Theta\lambda\tau`.
 
-Two back ends, which agree to solver accuracy:
+Three back ends, which agree to solver accuracy:
 
 * ``"cvxpy"`` -- a cvxpy problem with Parameters for :math:`x_k` and the
   radii, compiled once (DPP) and solved by Clarabel;
 * ``"fast"`` -- the same conic problem assembled once as Clarabel data;
   each step rewrites only the right-hand side :math:`b` (the initial state
-  and the radii) and re-solves.
+  and the radii) and re-solves;
+* ``"active-set"`` -- the problem condensed to the :math:`3N` inputs
+  (:mod:`mpccert._active_set`, the rows taken from the fast back end's
+  data) and solved by SQP, each QP by DAQP's dual active-set method,
+  warm-started from the previous step; an exact KKT check accepts the
+  result, else the step goes to the fast back end's interior point.
 
 Solver outcomes are data: a step that does not end optimal falls back to
 the certified law :math:`\mathrm{sat}(Kx_k)` (Theorem 3; it lies in
 :math:`\mathscr U'' \subset \mathscr U'_{0|k}`), recorded in the
-:class:`MPCStep`.
+:class:`MPCStep` (``path`` says which path produced ``u``, and
+``kkt_residual`` how well it solves the problem).
 """
 
 from __future__ import annotations
@@ -48,15 +54,18 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from ._validation import as_float_array, as_scalar
+from ._active_set import ActiveSetSolver, Condensed, kkt_residual
+from ._validation import as_float_array, as_positive_int, as_scalar
 from .certificate import Certificate
 from .errors import InvalidParameterError
 from .layout import ACCELERATION, FILTER, INPUT_DIM, STATE_DIM
 
-__all__ = ["MPCStep", "TrackingMPC", "CONTROLLERS", "RETRY_MAX_STEP_FRACTION", "controller_certificate", "Backend", "Controller"]
+__all__ = ["MPCStep", "TrackingMPC", "CONTROLLERS", "RETRY_MAX_STEP_FRACTION", "SCREEN_TOL", "PATHS",
+           "controller_certificate", "Backend", "Controller"]
 
 FloatArray = npt.NDArray[np.float64]
-Backend = Literal["fast", "cvxpy"]
+Backend = Literal["fast", "cvxpy", "active-set"]
+BACKENDS = ("fast", "cvxpy", "active-set")
 Controller = Literal["c-mpc", "d-mpc", "baseline"]
 
 CONTROLLERS: dict[str, str] = {
@@ -77,6 +86,27 @@ degenerate; keeping the iterates further from the boundary solves them.
 """
 
 
+SCREEN_TOL = 1e-11
+"""Relative stationarity at which the unconstrained screen's Newton iteration stops.
+
+Above round-off (the gradient's terms cancel to about 1e-15 of their size)
+and below the active-set back end's KKT tolerance (1e-9); see
+:class:`_UnconstrainedScreen`.
+"""
+
+SCREEN_MAX_ITER = 12
+"""Newton iterations of the screen before it hands the step on (it needs 3-6)."""
+
+PATHS: dict[str, str] = {
+    "screen": "the exact unconstrained Newton solve (no constraint active at the optimum)",
+    "active-set": "SQP on the condensed problem, QPs by DAQP, accepted by the KKT check",
+    "interior-point": "Clarabel (the fast or cvxpy back end, or the active-set back end's fallback)",
+    "retry": "Clarabel's second attempt with shorter steps (RETRY_MAX_STEP_FRACTION)",
+    "fallback": "sat(K x_k): no solver produced an optimal solution",
+}
+"""The values of :attr:`MPCStep.path`."""
+
+
 @dataclass(frozen=True, eq=False)
 class MPCStep:
     """The outcome of one MPC step.
@@ -95,7 +125,9 @@ class MPCStep:
     solve_s : float
         Wall time of the solve [s] (building the right-hand side included).
     iterations : int
-        Interior-point iterations (-1 if unknown).
+        Iterations of the path that produced ``u``: Newton iterations of the
+        screen, SQP (outer) iterations of the active-set path, or
+        interior-point iterations (-1 if unknown).
     x_pred : (N+1, 12) ndarray
         Predicted states (NaN when the solve failed).
     u_pred : (N, 3) ndarray
@@ -103,6 +135,16 @@ class MPCStep:
     cost : float
         The optimal cost :math:`J(x_k, U_k^*)` recomputed from the
         prediction (NaN when the solve failed).
+    path : str
+        Which path produced ``u``: a key of :data:`PATHS` (``"screen"``,
+        ``"active-set"``, ``"interior-point"``, ``"retry"``,
+        ``"fallback"``); ``"unknown"`` for a step not made by
+        :class:`TrackingMPC`.
+    kkt_residual : float
+        The relative KKT residual of the returned inputs with their
+        multipliers (:func:`mpccert._active_set.kkt_residual`: stationarity
+        of the full objective, primal feasibility, complementarity; the
+        largest); NaN when unknown (the cvxpy back end, the fallback).
     """
 
     u: FloatArray
@@ -114,6 +156,8 @@ class MPCStep:
     x_pred: FloatArray
     u_pred: FloatArray
     cost: float
+    path: str = "unknown"
+    kkt_residual: float = float("nan")
 
     @property
     def optimal(self) -> bool:
@@ -261,6 +305,7 @@ class _FastProblem:
         self.solver = clarabel.DefaultSolver(self.P, self.q, self.A, self.b, self.cones, self.settings)
         self._retry_solver: Any = None
         self.retry = retry
+        self.last_dual: FloatArray | None = None
 
     def _retry(self) -> Any:
         """A second solver with shorter interior-point steps, built on first use."""
@@ -300,24 +345,14 @@ class _FastProblem:
                 if str(sol2.status) == "Solved":
                     sol, raw = sol2, f"Solved (retry; first attempt {raw})"
         if not raw.startswith("Solved") and raw != "AlmostSolved":
+            self.last_dual = None
             return raw, iterations, None
+        # multipliers of the polytope rows of the unscaled problem: J(U) = s^2 J'(U/s), rows unchanged
+        self.last_dual = scale * np.asarray(sol.z)[self._lin]
         z = scale * np.asarray(sol.x)
         u = z[: self.nu].reshape(self.N, INPUT_DIM)
         x = np.vstack([x0, z[self.nu : self.nu + self.nx].reshape(self.N, STATE_DIM)])
         return raw, iterations, (x, u)
-
-
-def _prediction_matrices(A: FloatArray, B: FloatArray, N: int) -> tuple[FloatArray, FloatArray]:
-    """``Phi[i] = A^i`` and ``Gamma[i]`` with ``x_i = Phi[i] x_0 + Gamma[i] U``, ``i = 0..N``."""
-    n, m = B.shape
-    Phi = np.empty((N + 1, n, n))
-    Gamma = np.zeros((N + 1, n, m * N))
-    Phi[0] = np.eye(n)
-    for i in range(1, N + 1):
-        Phi[i] = A @ Phi[i - 1]
-        Gamma[i] = A @ Gamma[i - 1]
-        Gamma[i][:, m * (i - 1) : m * i] = B
-    return Phi, Gamma
 
 
 class _UnconstrainedScreen:
@@ -327,6 +362,7 @@ class _UnconstrainedScreen:
     the polytope constraints satisfies all of them strictly, it is the
     constrained optimum too (the KKT conditions hold with zero multipliers).
     That minimiser is found by Newton's method on the condensed objective
+    (:class:`mpccert._active_set.Condensed`)
 
     .. math::
 
@@ -335,94 +371,62 @@ class _UnconstrainedScreen:
 
     which is smooth and strongly convex (:math:`H \succ 0`), started from the
     minimiser of its quadratic part, with a backtracking line search.  It
-    converges in a few iterations (3-6 on the paper scenario; it stops when
-    the Newton decrement is below ``rtol`` = 1e-16 times the objective, i.e.
-    at round-off); the screen then checks every constraint row, strictly.  If one is violated or Newton does not converge, the
-    step goes to the interior-point solver as usual.
+    stops when the relative stationarity residual (the gradient over the size
+    of its terms) is at most ``tol`` (:data:`SCREEN_TOL`, above round-off:
+    a tolerance at round-off, as in an earlier version, made Newton stall for
+    30 iterations at some states), or gives up after ``max_iter``
+    (:data:`SCREEN_MAX_ITER`) iterations; it converges in 3-6 on the paper
+    scenario.  The screen then checks every constraint row (the fast back
+    end's rows, condensed), strictly.  If one is violated or Newton does not
+    converge, the step goes to the constrained solver.
     """
 
-    def __init__(self, cert: Certificate, *, max_iter: int = 30, rtol: float = 1e-16) -> None:
+    def __init__(self, cond: Condensed, *, max_iter: int = SCREEN_MAX_ITER, tol: float = SCREEN_TOL) -> None:
         import scipy.linalg
 
         self._linalg = scipy.linalg
-        N, n, m = cert.horizon, STATE_DIM, INPUT_DIM
-        F = cert.polytope.rows
-        p = F.shape[0]
-        nu = m * N
-        Phi, Gamma = _prediction_matrices(cert.A_d, cert.B_d, N)
-        self.N, self.nu = N, nu
-        self._Phi, self._Gamma = Phi, Gamma
-        H = np.kron(np.eye(N), cert.R)
-        G = np.zeros((nu, n))
-        for i in range(1, N + 1):
-            W = cert.theta * cert.M_q if i == N else cert.Q
-            H += Gamma[i].T @ W @ Gamma[i]
-            G += Gamma[i].T @ W @ Phi[i]
-        self._H = 0.5 * (H + H.T)
-        self._H_chol = scipy.linalg.cho_factor(self._H)
-        self._G = G
-        L = _cholesky_factor(cert.M_c)
-        self._LPhiN = L @ Phi[N]
-        self._M = L @ Gamma[N]
-        self._MtM = self._M.T @ self._M
-        self._c = cert.theta * cert.lam
-        rows, consts, index = [], [], []
-        for i in range(N):
-            sel = np.zeros((m, nu))
-            sel[:, m * i : m * (i + 1)] = np.eye(m)
-            for GU, PX, j in (
-                (sel, np.zeros((m, n)), i),
-                (Gamma[i + 1][ACCELERATION], Phi[i + 1][ACCELERATION], i + 1),
-                (Gamma[i + 1][FILTER], Phi[i + 1][FILTER], i + 1),
-            ):
-                rows.append(F @ GU)
-                consts.append(F @ PX)
-                index.append(np.full(p, j))
-        self._rowsU = np.vstack(rows)
-        self._rowsX = np.vstack(consts)
-        self._rho_index = np.concatenate(index)
-        self.max_iter, self.rtol = max_iter, rtol
-
-    def _f(self, U: FloatArray, g: FloatArray, y0: FloatArray) -> float:
-        y = y0 + self._M @ U
-        return float(U @ self._H @ U + 2.0 * g @ U + self._c * np.linalg.norm(y) ** 3)
+        self.cond = cond
+        self.N, self.nu = cond.N, cond.nu
+        self._H_chol = scipy.linalg.cho_factor(cond.H)
+        self.max_iter, self.tol = max_iter, tol
+        self.last_kkt = float("nan")
+        self.last_U: FloatArray | None = None
 
     def solve(self, x0: FloatArray, rho: FloatArray) -> tuple[str, int, tuple[FloatArray, FloatArray] | None]:
         la = self._linalg
-        g = self._G @ x0
-        y0 = self._LPhiN @ x0
+        c = self.cond
+        g, y0 = c.parts(x0)
         U = -la.cho_solve(self._H_chol, g)
         converged = False
         it = 0
+        res = float("nan")
+        self.last_U = None
         for it in range(1, self.max_iter + 1):
-            y = y0 + self._M @ U
-            ny = float(np.linalg.norm(y))
-            grad = 2.0 * (self._H @ U + g)
-            hess = 2.0 * self._H
-            if ny > 0.0:
-                My = self._M.T @ y
-                grad = grad + 3.0 * self._c * ny * My
-                hess = hess + 3.0 * self._c * (ny * self._MtM + np.outer(My, My) / ny)
+            terms = c.gradient_terms(U, g, y0)
+            res = c.stationarity(None, terms)
+            if res <= self.tol:
+                converged = True
+                break
+            grad = terms[0] + terms[1] + terms[2]
             try:
-                step = la.cho_solve(la.cho_factor(hess), grad)
+                step = la.cho_solve(la.cho_factor(c.hessian(U, y0)), grad)
             except la.LinAlgError:  # pragma: no cover - hess >= 2H > 0
                 return "screen: Newton failed", it, None
             decrement = float(grad @ step)
-            f0 = self._f(U, g, y0)
-            if decrement <= self.rtol * max(abs(f0), np.finfo(float).tiny) or not np.any(step):
-                converged = True
-                break
+            f0, allowance = c.f_allowance(U, g, y0)
             t = 1.0
-            while self._f(U - t * step, g, y0) > f0 - 0.25 * t * decrement and t > 1e-12:
+            while c.f(U - t * step, g, y0) > f0 - 0.25 * t * decrement + allowance and t > 1e-12:
                 t *= 0.5
             U = U - t * step
         if not converged:
-            return "screen: Newton did not converge", it, None
-        values = self._rowsU @ U + self._rowsX @ x0
-        limit = rho[self._rho_index]
-        if not np.all(np.abs(values) < limit):
+            return f"screen: Newton stopped at stationarity {res:.1e} after {self.max_iter} iterations", it, None
+        self.last_U = U
+        r, lo, hi = c.bounds(x0, rho)
+        v = c.C @ U
+        if not (np.all(v < hi) and np.all(v > lo)):
             return "screen: a constraint is active", it, None
-        x = self._Phi @ x0 + self._Gamma @ U
+        self.last_kkt = res
+        x = c.Phi @ x0 + c.Gamma @ U
         return "Solved (no constraint active: exact unconstrained Newton solve)", it, (x, U.reshape(self.N, INPUT_DIM))
 
 
@@ -524,10 +528,12 @@ class TrackingMPC:
         :math:`\mathrm{sat}(Kx)`.  The MPC is built even when a check
         fails, so that an uncertified design can be simulated; see
         ``certificate.holds``.
-    backend : {"fast", "cvxpy"}, optional
-        Default ``"fast"``.
+    backend : {"fast", "cvxpy", "active-set"}, optional
+        Default ``"fast"``.  ``"active-set"``: SQP on the condensed problem
+        with DAQP (see Notes), the fast back end's interior point as its
+        fallback.
     solver_settings : mapping, optional
-        Clarabel settings (fast path: attribute names of
+        Clarabel settings (fast and active-set paths: attribute names of
         ``clarabel.DefaultSettings``; cvxpy: keyword arguments of
         ``Problem.solve``).  Defaults are Clarabel's own tolerances.
 
@@ -540,7 +546,16 @@ class TrackingMPC:
         case it is the constrained optimum); default True.  Most steps of a
         closed loop after its transient have no active constraint, and this
         solves them in a fraction of an interior-point solve.
-        ``MPCStep.raw_status`` says which path solved the step.
+        ``MPCStep.raw_status`` says which path solved the step.  The
+        active-set back end skips it when the previous step (``k - 1``) had
+        an active constraint.
+    kkt_tol : float, optional
+        Active-set back end: the KKT residual (``MPCStep.kkt_residual``) at
+        which a solution is accepted; default 1e-9.  A step that does not
+        reach it goes to the interior point, then to the fallback.
+    max_sqp_iterations : int, optional
+        Active-set back end: SQP iterations before that hand-over; default
+        20 (3-5 are used on the paper scenario).
     retry : bool, optional
         When Clarabel does not end ``Solved`` (``optimal`` through cvxpy), solve the
         same data once more with shorter interior-point steps
@@ -566,6 +581,18 @@ class TrackingMPC:
     inflates :math:`\rho/s` without bound and makes the interior-point
     iterates ill-conditioned (196 failures in 500 without a floor).
 
+    **The active-set back end.**  Over the inputs the problem is
+    :math:`\min f(U)` subject to two-sided rows :math:`-\rho \le CU + Dx_k
+    \le \rho` (:class:`mpccert._active_set.Condensed`).  Each SQP
+    iteration replaces the cubic term by its exact second-order model at the
+    iterate and solves that QP with DAQP; a line search on :math:`f` damps
+    the step.  The result is accepted when its KKT residual is at most
+    ``kkt_tol``.  The first iterate and DAQP's working set are the previous
+    step's solution and working set shifted by one stage (last input 0) when
+    the previous call was step ``k - 1``; :meth:`reset` forgets them.  A
+    step's answer therefore depends on the history only through the start of
+    the iteration: warm and cold solves agree to the KKT tolerance.
+
     Examples
     --------
     >>> import numpy as np, mpccert
@@ -585,13 +612,15 @@ class TrackingMPC:
         scale_floor: float = 1.0,
         retry: bool = True,
         screen: bool = True,
+        kkt_tol: float = 1e-9,
+        max_sqp_iterations: int = 20,
     ) -> None:
         if not isinstance(certificate, Certificate):
             raise InvalidParameterError(
                 f"certificate must be a Certificate (from mpccert.certify); got {type(certificate).__name__}."
             )
-        if backend not in ("fast", "cvxpy"):
-            raise InvalidParameterError(f"backend must be 'fast' or 'cvxpy'; got {backend!r}.")
+        if backend not in BACKENDS:
+            raise InvalidParameterError(f"backend must be one of {', '.join(map(repr, BACKENDS))}; got {backend!r}.")
         if not (np.all(np.isfinite([certificate.lam, certificate.theta])) and certificate.rho_star > 0):
             raise InvalidParameterError(
                 "the certificate has no terminal cost (rho* <= 0, so lambda is undefined): "
@@ -600,12 +629,35 @@ class TrackingMPC:
         self._cert = certificate
         self._backend = backend
         self._scale_floor = as_scalar("scale_floor", scale_floor, positive=True)
+        self._kkt_tol = as_scalar("kkt_tol", kkt_tol, positive=True)
+        if not self._kkt_tol < 1.0:
+            raise InvalidParameterError(f"kkt_tol must be a relative residual below 1; got {kkt_tol!r}.")
+        self._max_sqp = as_positive_int("max_sqp_iterations", max_sqp_iterations)
         self._problem: _FastProblem | _CvxpyProblem = (
-            _FastProblem(certificate, solver_settings, retry=retry) if backend == "fast"
-            else _CvxpyProblem(certificate, solver_settings, retry=retry)
+            _CvxpyProblem(certificate, solver_settings, retry=retry) if backend == "cvxpy"
+            else _FastProblem(certificate, solver_settings, retry=retry)
         )
         self._last_k_max = certificate.rho_k.size - certificate.horizon - 1
-        self._screen = _UnconstrainedScreen(certificate) if (screen and backend == "fast") else None
+        self._condensed: Condensed | None = None
+        self._sqp: ActiveSetSolver | None = None
+        if backend != "cvxpy":
+            assert isinstance(self._problem, _FastProblem)
+            self._condensed = Condensed(certificate, self._problem, _cholesky_factor(certificate.M_c))
+        if backend == "active-set":
+            assert self._condensed is not None
+            self._sqp = ActiveSetSolver(self._condensed, self._kkt_tol, self._max_sqp)
+        self._screen = _UnconstrainedScreen(self._condensed) if (screen and self._condensed is not None) else None
+        self._prev_active: int | None = None  # k of the last step that had an active constraint
+
+    def reset(self) -> None:
+        """Forget the previous steps: the next active-set step starts cold and runs the screen.
+
+        The fast and cvxpy back ends keep no history that changes their
+        answers; for them this does nothing.
+        """
+        self._prev_active = None
+        if self._sqp is not None:
+            self._sqp.reset()
 
     @property
     def certificate(self) -> Certificate:
@@ -614,7 +666,7 @@ class TrackingMPC:
 
     @property
     def backend(self) -> str:
-        """``"fast"`` or ``"cvxpy"``."""
+        """``"fast"``, ``"cvxpy"`` or ``"active-set"``."""
         return self._backend
 
     @property
@@ -653,23 +705,61 @@ class TrackingMPC:
         x = as_float_array("x", x, (STATE_DIM,))
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
             raise InvalidParameterError(f"k must be an integer sample index; got {k!r}.")
-        rho = self.radii(int(k))
+        k = int(k)
+        rho = self.radii(k)
         N = self.horizon
         t0 = time.perf_counter()
         sol = None
         iters = 0
-        if self._screen is not None:
+        path = "interior-point"
+        kkt = float("nan")
+        status = ""
+        raw = ""
+        skip_screen = self._sqp is not None and self._prev_active == k - 1
+        if self._screen is not None and not skip_screen:
             raw, iters, sol = self._screen.solve(x, rho)
+            if sol is not None:
+                path, kkt, status = "screen", self._screen.last_kkt, _OPTIMAL
+                if self._sqp is not None:  # the next step warm-starts from this solution
+                    self._sqp.remember(k, sol[1].ravel())
+        if sol is None and self._sqp is not None:
+            msg, iters, U = self._sqp.solve(x, rho, k)
+            if U is not None:
+                assert self._condensed is not None
+                c = self._condensed
+                sol = (c.Phi @ x + c.Gamma @ U, U.reshape(N, INPUT_DIM))
+                raw, path, kkt, status = msg, "active-set", self._sqp.last_kkt, _OPTIMAL
+                if np.any(self._sqp.last_lam):
+                    self._prev_active = k
+            else:
+                raw = msg
         if sol is None:
             scale = max(float(np.linalg.norm(x)), self._scale_floor)
-            raw, n_ipm, sol = self._problem.solve(x, rho, scale)
+            ipm_raw, n_ipm, sol = self._problem.solve(x, rho, scale)
             iters = n_ipm
+            status = _normalise_status(ipm_raw)
+            path = "retry" if "retry" in ipm_raw else "interior-point"
+            raw = ipm_raw if self._sqp is None else f"{ipm_raw} [after the active-set path: {raw}]"
+            if self._sqp is not None:
+                self._prev_active = k  # the active-set path failed: most likely a hard, constrained step
+            if sol is not None and status == _OPTIMAL:
+                kkt = self._ipm_kkt(x, rho, sol[1])
         solve_s = time.perf_counter() - t0
-        status = _normalise_status(raw)
         if status == _OPTIMAL and sol is not None:
             x_pred, u_pred = sol
-            return MPCStep(u_pred[0].copy(), status, raw, False, solve_s, iters, x_pred, u_pred, self.cost(x_pred, u_pred))
+            return MPCStep(u_pred[0].copy(), status, raw, False, solve_s, iters, x_pred, u_pred,
+                           self.cost(x_pred, u_pred), path, kkt)
         nan_x = np.full((N + 1, STATE_DIM), np.nan)
         nan_u = np.full((N, INPUT_DIM), np.nan)
         u = self._cert.saturated_gain(x)
-        return MPCStep(u, status, raw, True, solve_s, iters, nan_x, nan_u, float("nan"))
+        return MPCStep(u, status or _normalise_status(raw), raw, True, solve_s, iters, nan_x, nan_u, float("nan"),
+                       "fallback", float("nan"))
+
+    def _ipm_kkt(self, x: FloatArray, rho: FloatArray, u_pred: FloatArray) -> float:
+        """The KKT residual of Clarabel's solution with its own multipliers (NaN for cvxpy)."""
+        c = self._condensed
+        dual = getattr(self._problem, "last_dual", None)
+        if c is None or dual is None:
+            return float("nan")
+        lam = dual[c.plus] - dual[c.minus]
+        return kkt_residual(c, u_pred.ravel(), lam, x, rho)

@@ -5,7 +5,7 @@ Usage::
 
     python benchmarks/mpc_speed.py [--json] [--steps K] [--repeat R]
         [--controllers c-mpc,d-mpc,baseline]
-        [--backends cvxpy,fast,fast-ipm,casadi-ipopt,casadi-ipopt-cold]
+        [--backends cvxpy,fast,fast-ipm,active-set,casadi-ipopt,casadi-ipopt-cold]
 
 (``pip install ".[bench]"`` for CasADi; without it the CasADi rows are
 skipped with a note.)  See ``benchmarks/README.md`` for the columns.
@@ -27,6 +27,11 @@ Back ends:
   ``ipm_ms`` is the median over the others;
 * ``fast-ipm`` -- the same without the screen (``screen=False``): every
   step by Clarabel;
+* ``active-set`` -- ``TrackingMPC(backend="active-set")``: the screen
+  (skipped after a step with an active constraint), then SQP on the
+  condensed problem with DAQP, warm-started from the previous step (the
+  pass runs in step order, so step ``k`` warm-starts from the timed step
+  ``k - 1``);
 * ``cvxpy`` -- ``TrackingMPC(backend="cvxpy")`` (DPP problem, Clarabel);
   time = wall time of ``mpc.step(x, k)``;
 * ``casadi-ipopt`` -- the same problem in ``casadi.Opti`` with multiple
@@ -35,6 +40,15 @@ Back ends:
   and the initial guess plus ``opti.solve()``;
 * ``casadi-ipopt-cold`` -- the same, with a guess that uses no previous
   solution (the current state held over the horizon, zero inputs).
+
+Every row also has statistics over the **active steps** alone: the steps
+where the reference run's optimum has an active constraint (the fast path's
+screen declined them), and ``max_kkt``, the largest relative KKT residual
+(:func:`mpccert._active_set.kkt_residual`) over the run: with the back end's
+own multipliers when it reports them (``MPCStep.kkt_residual``: the screen,
+the active-set path, Clarabel's duals on the fast path), otherwise
+(cvxpy, CasADi) with multipliers fitted a posteriori by non-negative least
+squares on the rows within 1e-6 of their bound (:func:`posterior_kkt`).
 
 Each back end is built and solved once at :math:`(x_0, 0)` before its timed
 pass (cvxpy compiles its problem and CasADi builds the ipopt solver there);
@@ -59,7 +73,7 @@ from typing import Any, Sequence
 import numpy as np
 
 CONTROLLERS = ("c-mpc", "d-mpc", "baseline")
-BACKENDS = ("cvxpy", "fast", "fast-ipm", "casadi-ipopt", "casadi-ipopt-cold")
+BACKENDS = ("cvxpy", "fast", "fast-ipm", "active-set", "casadi-ipopt", "casadi-ipopt-cold")
 DEFAULT_BACKENDS = BACKENDS
 CASADI_BACKENDS = ("casadi-ipopt", "casadi-ipopt-cold")
 AGREE_TOL = 1e-4
@@ -232,11 +246,14 @@ class BackendRun:
     max_violation: float = math.nan
     transient: np.ndarray | None = None
     screened: np.ndarray | None = None
+    active: np.ndarray | None = None
+    kkt: np.ndarray | None = None
+    paths: Counter | None = None
 
-    def _subset_ms(self, mask: np.ndarray | None) -> float | None:
+    def _subset_ms(self, mask: np.ndarray | None, q: float = 50) -> float | None:
         if mask is None or not np.any(mask):
             return None
-        return float(np.median(self.times_s[mask]) * 1e3)
+        return float(np.percentile(self.times_s[mask], q) * 1e3)
 
     @property
     def steps(self) -> int:
@@ -269,12 +286,25 @@ class BackendRun:
             "settled_median_ms": self._subset_ms(None if self.transient is None else ~self.transient),
             "screened_steps": int(np.sum(self.screened)) if self.screened is not None else None,
             "ipm_median_ms": self._subset_ms(None if self.screened is None else ~self.screened),
+            "active_steps": int(np.sum(self.active)) if self.active is not None else None,
+            "active_median_ms": self._subset_ms(self.active),
+            "active_p95_ms": self._subset_ms(self.active, 95),
+            "max_kkt": _max_finite(self.kkt),
+            "kkt_unknown_steps": int(np.sum(~np.isfinite(self.kkt))) if self.kkt is not None else None,
+            "paths": dict(self.paths) if self.paths is not None else None,
             "max_rel_dJ": None if not math.isfinite(self.max_rel_dJ) else float(self.max_rel_dJ),
             "max_violation": None if not math.isfinite(self.max_violation) else float(self.max_violation),
             "setup_s": float(self.setup_s),
             "statuses": dict(self.statuses),
             "paper_avg_ms": PAPER_AVG_MS.get(self.controller),
         }
+
+
+def _max_finite(a: np.ndarray | None) -> float | None:
+    if a is None:
+        return None
+    f = a[np.isfinite(a)]
+    return float(np.max(f)) if f.size else None
 
 
 @dataclass
@@ -285,6 +315,9 @@ class Reference:
     u: np.ndarray  # (K, 3) fast-path inputs
     optimal: np.ndarray  # (K,) bool
     cost: np.ndarray  # (K,) fast-path optimal cost J*(x_k)
+    active: np.ndarray | None = None  # (K,) bool: a constraint is active at the optimum (the screen declined)
+    condensed: Any = None  # the condensed problem (for posterior_kkt)
+    rho: np.ndarray | None = None  # (K, N+1) radii
 
     @property
     def transient(self) -> np.ndarray:
@@ -304,6 +337,46 @@ def _new_acc() -> dict[str, Any]:
 
 def _nanmax(a: float, b: float) -> float:
     return b if math.isnan(a) else max(a, b)
+
+
+def posterior_kkt(cond: Any, x0: np.ndarray, rho: np.ndarray, u_pred: np.ndarray, rel_slack: float = 1e-6) -> float:
+    """The KKT residual of a solution that reports no multipliers, with multipliers fitted to it.
+
+    The rows within ``rel_slack`` (relative to the radius) of a bound are
+    taken as active on that side; their non-negative multipliers minimise the
+    stationarity residual (``scipy.optimize.nnls``); the result is
+    :func:`mpccert._active_set.kkt_residual` with those multipliers.  Other
+    rows get zero multipliers.
+    """
+    from scipy.optimize import nnls
+
+    from mpccert._active_set import kkt_residual
+
+    U = np.asarray(u_pred, dtype=float).ravel()
+    r, lo, hi = cond.bounds(x0, rho)
+    v = cond.C @ U
+    up = (hi - v) <= rel_slack * r
+    lw = ((v - lo) <= rel_slack * r) & ~up
+    g, y0 = cond.parts(x0)
+    grad = sum(cond.gradient_terms(U, g, y0))
+    lam = np.zeros(cond.C.shape[0])
+    if np.any(up) or np.any(lw):
+        A = np.hstack([cond.C[up].T, -cond.C[lw].T])
+        mu, _ = nnls(A, -grad, maxiter=50 * A.shape[1])
+        nu = int(np.sum(up))
+        lam[up] = mu[:nu]
+        lam[lw] = -mu[nu:]
+    return kkt_residual(cond, U, lam, x0, rho)
+
+
+def _kkt_of(ref: Reference, k: int, own: float, ok: bool, u_pred: np.ndarray | None) -> float:
+    if not ok or u_pred is None:
+        return math.nan
+    if math.isfinite(own):
+        return own
+    if ref.condensed is None or ref.rho is None:
+        return math.nan
+    return posterior_kkt(ref.condensed, ref.x[k], ref.rho[k], u_pred)
 
 
 def cost(cert: Any, x_pred: np.ndarray, u_pred: np.ndarray) -> float:
@@ -358,12 +431,15 @@ def time_tracking_mpc(controller: str, cert: Any, backend: str, ref: Reference, 
     else:
         mpc = TrackingMPC(cert, backend=backend)
     mpc.step(ref.x[0], 0)  # cvxpy compiles here
+    mpc.reset()  # the timed pass starts cold (the active-set back end warm-starts along it)
     setup = time.perf_counter() - t0
     K = ref.x.shape[0]
     times, inner = np.empty(K), np.empty(K)
     iters = np.empty(K, dtype=np.int64)
     statuses: Counter = Counter()
     screened = np.zeros(K, dtype=bool)
+    kkt = np.full(K, math.nan)
+    paths: Counter = Counter()
     failed = 0
     acc = _new_acc()
     for k in range(K):
@@ -373,12 +449,15 @@ def time_tracking_mpc(controller: str, cert: Any, backend: str, ref: Reference, 
         times[k] = time.perf_counter() - t
         inner[k] = st.solve_s
         iters[k] = st.iterations
-        statuses[st.raw_status] += 1
-        screened[k] = st.raw_status.startswith("Solved (no constraint active")
+        statuses[f"{st.status} via {st.path}"] += 1
+        screened[k] = st.path == "screen"
+        paths[st.path] += 1
         ok = st.status == "optimal" and not st.fallback
         failed += not ok
+        kkt[k] = _kkt_of(ref, k, st.kkt_residual, ok, st.u_pred)
         _compare(cert, st.u, ok, ref, k, acc, st.x_pred, st.u_pred)
     for _ in range(repeat - 1):
+        mpc.reset()
         for k in range(K):
             t = time.perf_counter()
             st = mpc.step(ref.x[k], k)
@@ -386,7 +465,7 @@ def time_tracking_mpc(controller: str, cert: Any, backend: str, ref: Reference, 
             inner[k] = min(inner[k], st.solve_s)
     return BackendRun(controller, backend, times, failed, acc["agree"], acc["compared"],
                       acc["max_du"], iters, inner, statuses, setup, acc["max_dJ"], acc["max_viol"], ref.transient,
-                      screened)
+                      screened, ref.active, kkt, paths)
 
 
 def time_casadi(controller: str, cas: CasadiMPC, backend: str, ref: Reference, setup_s: float,
@@ -401,6 +480,7 @@ def time_casadi(controller: str, cas: CasadiMPC, backend: str, ref: Reference, s
     times, inner = np.empty(K), np.empty(K)
     iters = np.empty(K, dtype=np.int64)
     statuses: Counter = Counter()
+    kkt = np.full(K, math.nan)
     failed = 0
     acc = _new_acc()
     for k in range(K):
@@ -410,6 +490,7 @@ def time_casadi(controller: str, cas: CasadiMPC, backend: str, ref: Reference, s
         iters[k] = st.iterations
         statuses[st.status] += 1
         failed += not st.success
+        kkt[k] = _kkt_of(ref, k, math.nan, st.success, st.u_pred)
         _compare(cas.cert, st.u, st.success, ref, k, acc, st.x_pred, st.u_pred)
     for _ in range(repeat - 1):
         cas.reset()
@@ -418,7 +499,8 @@ def time_casadi(controller: str, cas: CasadiMPC, backend: str, ref: Reference, s
             times[k] = min(times[k], st.wall_s)
             inner[k] = min(inner[k], st.ipopt_s)
     return BackendRun(controller, backend, times, failed, acc["agree"], acc["compared"],
-                      acc["max_du"], iters, inner, statuses, setup_s, acc["max_dJ"], acc["max_viol"], ref.transient)
+                      acc["max_du"], iters, inner, statuses, setup_s, acc["max_dJ"], acc["max_viol"], ref.transient,
+                      None, ref.active, kkt)
 
 
 def reference_run(cert: Any, scenario: Any, steps: int | None, controller: str) -> tuple[Reference, int]:
@@ -433,7 +515,10 @@ def reference_run(cert: Any, scenario: Any, steps: int | None, controller: str) 
     ref = scenario.reference()
     res = simulate_outer_loop(mpc, ref, scenario.margin(), initial_error_at_rest(ref), steps=K, controller=controller)
     optimal = np.array([s == "optimal" for s in res.status]) & ~np.asarray(res.fallback)
-    return Reference(np.array(res.x[:K]), np.array(res.u), optimal, np.array(res.cost)), K
+    active = np.array([not s.startswith("Solved (no constraint active") for s in res.raw_status])
+    rho = np.array([mpc.radii(k) for k in range(K)])
+    return Reference(np.array(res.x[:K]), np.array(res.u), optimal, np.array(res.cost), active,
+                     mpc._condensed, rho), K
 
 
 def run(controllers: Sequence[str], backends: Sequence[str], steps: int | None, *, repeat: int = 1,
@@ -484,7 +569,8 @@ def run(controllers: Sequence[str], backends: Sequence[str], steps: int | None, 
             _progress(quiet, f"[{c}] {b}: {r.steps} steps in {time.perf_counter() - t0:.2f} s, "
                              f"median {r.ms(50):.3f} ms, failed {r.failed}")
     for r in runs:
-        bad = {s: n for s, n in r.statuses.items() if s not in ("Solved", "optimal", "Solve_Succeeded")}
+        plain = ("Solve_Succeeded", "optimal via screen", "optimal via active-set", "optimal via interior-point")
+        bad = {s: n for s, n in r.statuses.items() if s not in plain}
         if bad:
             notes.append(f"{r.controller} {r.backend}: statuses other than a plain optimal: {bad}")
     return runs, notes
@@ -543,30 +629,46 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 def targets(runs: Sequence[BackendRun]) -> list[tuple[str, str, str]]:
-    """The issue's targets: (name, measured, PASS|MISS|n/a)."""
-    med = {(r.controller, r.backend): r.ms(50) for r in runs}
-    out = []
-    f = med.get(("c-mpc", "fast"))
-    out.append(("C-MPC fast median <= 1.5 ms", f"{_fmt(f)} ms" if f is not None else "not run",
-                "n/a" if f is None else ("PASS" if f <= 1.5 else "MISS")))
-    c = med.get(("c-mpc", "casadi-ipopt"))
-    ratio = c / f if (c is not None and f is not None and f > 0) else None
-    out.append(("C-MPC fast >= 10x faster than casadi-ipopt (medians, same run)",
-                f"{ratio:.1f}x" if ratio is not None else "not run",
-                "n/a" if ratio is None else ("PASS" if ratio >= 10 else "MISS")))
-    d = med.get(("d-mpc", "fast"))
-    out.append(("D-MPC fast median <= 1 ms", f"{_fmt(d)} ms" if d is not None else "not run",
-                "n/a" if d is None else ("PASS" if d <= 1.0 else "MISS")))
-    # The same targets on the steps that need the interior-point solver (a constraint active at the
-    # optimum): the fast path's screen solves the others exactly and much faster, so the whole-run
-    # median alone would hide how the hard steps fare.
+    """The targets of issue 13 for the active-set back end: (name, measured, PASS|MISS|n/a)."""
     by = {(r.controller, r.backend): r for r in runs}
-    for ctrl, limit in (("c-mpc", 1.5), ("d-mpc", 1.0)):
-        r = by.get((ctrl, "fast"))
-        v = r.to_dict()["ipm_median_ms"] if r is not None else None
-        out.append((f"{ctrl.upper()} fast median over the steps with an active constraint <= {limit} ms",
-                    f"{_fmt(v)} ms ({int(np.sum(~r.screened))} steps)" if v is not None and r is not None else "not run",
-                    "n/a" if v is None else ("PASS" if v <= limit else "MISS")))
+    d = {key: r.to_dict() for key, r in by.items()}
+    out: list[tuple[str, str, str]] = []
+
+    def verdict(v: float | None, ok: bool) -> str:
+        return "n/a" if v is None else ("PASS" if ok else "MISS")
+
+    for ctrl, key, limit in (("c-mpc", "active_median_ms", 1.5), ("c-mpc", "active_p95_ms", 2.5),
+                             ("d-mpc", "active_median_ms", 1.0)):
+        row = d.get((ctrl, "active-set"))
+        v = row[key] if row else None
+        what = "median" if "median" in key else "p95"
+        out.append((f"{ctrl.upper()} active-set {what} over the active steps <= {limit} ms",
+                    f"{_fmt(v)} ms ({row['active_steps']} steps)" if row and v is not None else "not run",
+                    verdict(v, v is not None and v <= limit)))
+    for ctrl in CONTROLLERS:
+        a, c = d.get((ctrl, "active-set")), d.get((ctrl, "casadi-ipopt"))
+        ratio = (c["active_median_ms"] / a["active_median_ms"]
+                 if a and c and a["active_median_ms"] and c["active_median_ms"] else None)
+        out.append((f"{ctrl.upper()} active-set >= 10x faster than casadi-ipopt on the active steps (medians)",
+                    f"{ratio:.1f}x" if ratio is not None else "not run", verdict(ratio, ratio is not None and ratio >= 10)))
+    for ctrl in CONTROLLERS:
+        a, f = d.get((ctrl, "active-set")), d.get((ctrl, "fast"))
+        ok = a is not None and f is not None
+        out.append((f"{ctrl.upper()} active-set whole-run median no worse than fast",
+                    f"{_fmt(a['median_ms'])} vs {_fmt(f['median_ms'])} ms" if ok else "not run",
+                    "n/a" if not ok else ("PASS" if a["median_ms"] <= f["median_ms"] else "MISS")))
+    for ctrl in CONTROLLERS:
+        a = d.get((ctrl, "active-set"))
+        if a is None:
+            out.append((f"{ctrl.upper()} active-set max KKT residual <= 1e-9, 0 fallbacks", "not run", "n/a"))
+            continue
+        fallbacks = (a["paths"] or {}).get("fallback", 0)
+        ipm = sum((a["paths"] or {}).get(p, 0) for p in ("interior-point", "retry"))
+        mk = a["max_kkt"]
+        ok = mk is not None and mk <= 1e-9 and fallbacks == 0 and a["kkt_unknown_steps"] == 0
+        out.append((f"{ctrl.upper()} active-set max KKT residual <= 1e-9 on every step, 0 fallbacks",
+                    f"max_kkt {_sci(mk)}, {fallbacks} fallbacks, {ipm} steps handed to the interior point",
+                    "PASS" if ok else "MISS"))
     return out
 
 
@@ -587,7 +689,7 @@ def report(runs: Sequence[BackendRun], notes: Sequence[str], facts: dict[str, An
     fast_med = {r.controller: r.ms(50) for r in runs if r.backend == "fast"}
     header = ["controller", "backend", "median_ms", "p95_ms", "mean_ms", "max_ms", "steps", "failed",
               "agree", "max_du", "max_dJ", "viol", "iters", "inner_ms", "x_fast", "trans_ms", "settled_ms",
-              "screened", "ipm_ms", "setup_s"]
+              "screened", "ipm_ms", "active", "act_ms", "act_p95", "max_kkt", "setup_s"]
     rows = []
     for r in runs:
         d = r.to_dict()
@@ -600,7 +702,8 @@ def report(runs: Sequence[BackendRun], notes: Sequence[str], facts: dict[str, An
             _fmt(d["median_ms"] / fm, 2) if fm else "-",
             _fmt(d["transient_median_ms"]), _fmt(d["settled_median_ms"]),
             "-" if d["screened_steps"] is None else str(d["screened_steps"]), _fmt(d["ipm_median_ms"]),
-            _fmt(r.setup_s, 2),
+            "-" if d["active_steps"] is None else str(d["active_steps"]), _fmt(d["active_median_ms"]),
+            _fmt(d["active_p95_ms"]), _sci(d["max_kkt"]), _fmt(r.setup_s, 2),
         ])
     lines += [_table(header, rows), ""]
 
@@ -622,6 +725,21 @@ def report(runs: Sequence[BackendRun], notes: Sequence[str], facts: dict[str, An
     lines += ["Side by side (medians unless 'mean'; casadi = the warm-started casadi-ipopt row; _trans = medians over "
               "the transient steps; paper_avg_ms = the paper's average, CasADi in MATLAB on an i7-10750H, "
               "not this machine):", _table(header2, rows2), ""]
+    header3 = ["controller", "active", "as_ms", "as_p95", "fast_ms", "fast_p95", "cvxpy_ms", "casadi_ms",
+               "fast/as", "casadi/as", "as_kkt", "fast_kkt", "cvxpy_kkt", "casadi_kkt"]
+    rows3 = []
+    for c in ctrls:
+        a = lambda b, key: by[(c, b)].to_dict()[key] if (c, b) in by else None  # noqa: E731
+        n_act = next((a(b, "active_steps") for b in BACKENDS if (c, b) in by), None)
+        am, fm, cm = a("active-set", "active_median_ms"), a("fast", "active_median_ms"), a("casadi-ipopt", "active_median_ms")
+        rows3.append([
+            c, "-" if n_act is None else str(n_act), _fmt(am), _fmt(a("active-set", "active_p95_ms")), _fmt(fm),
+            _fmt(a("fast", "active_p95_ms")), _fmt(a("cvxpy", "active_median_ms")), _fmt(cm),
+            ratio(fm, am), ratio(cm, am), _sci(a("active-set", "max_kkt")), _sci(a("fast", "max_kkt")),
+            _sci(a("cvxpy", "max_kkt")), _sci(a("casadi-ipopt", "max_kkt")),
+        ])
+    lines += ["Active steps (a constraint active at the reference optimum; as = active-set; medians and p95 over those "
+              "steps; *_kkt = max relative KKT residual over the whole run):", _table(header3, rows3), ""]
     lines.append("Targets:")
     for name, measured, verdict in targets(runs):
         lines.append(f"  {verdict:4s}  {name}: {measured}")
@@ -633,7 +751,9 @@ def report(runs: Sequence[BackendRun], notes: Sequence[str], facts: dict[str, An
               "viol = largest violation of the polytope rows or the dynamics by the prediction; iters = median solver iterations; inner_ms = median of the back end's own "
               "timer (MPCStep.solve_s; ipopt's t_wall_total); x_fast = median / fast median; trans_ms / settled_ms = median over the "
               f"transient steps (||x_k|| >= {TRANSIENT_FRACTION:g} ||x_0||) / over the rest; setup_s = build + "
-              "first solve (not in the statistics).", width=110)
+              "first solve (not in the statistics); active = steps with a constraint active at the reference optimum; act_ms / act_p95 = "
+              "median / p95 over them; max_kkt = largest relative KKT residual of the run (own multipliers, or fitted by NNLS "
+              "for cvxpy and CasADi).", width=110)
     return "\n".join(lines)
 
 

@@ -237,10 +237,12 @@ class ActiveSetSolver:
     def __init__(self, cond: Condensed, kkt_tol: float, max_iterations: int,
                  daqp_settings: dict[str, Any] | None = None) -> None:
         import daqp
-        import scipy.linalg
+        from scipy.linalg.blas import dtrmm
+        from scipy.linalg.lapack import dpotrf, dtrtri
 
         self._daqp = daqp
-        self._trsm = scipy.linalg.solve_triangular
+        self._potrf, self._trtri, self._trmm = dpotrf, dtrtri, dtrmm
+        self._C_f = np.asfortranarray(cond.C)
         self.cond = cond
         self.kkt_tol = kkt_tol
         self.max_iterations = max_iterations
@@ -287,12 +289,13 @@ class ActiveSetSolver:
     def _qp(self, hess: FloatArray, fq: FloatArray, lo: FloatArray, hi: FloatArray,
             sense: np.ndarray) -> tuple[FloatArray | None, FloatArray, int, int]:
         """The QP through its least-distance form; ``(V or None, lam, exit flag, DAQP iterations)``."""
-        try:
-            R = np.linalg.cholesky(hess).T  # hess = R'R
-        except np.linalg.LinAlgError:  # pragma: no cover - hess >= 2H > 0
+        R, info = self._potrf(hess, lower=0, clean=1)  # hess = R'R, R upper triangular
+        if info != 0:  # pragma: no cover - hess >= 2H > 0
             return None, np.zeros(self._m), -100, 0
-        Rinv = self._trsm(R, self._eye, check_finite=False)
-        A = self.cond.C @ Rinv
+        Rinv, info = self._trtri(R, lower=0)
+        if info != 0:  # pragma: no cover
+            return None, np.zeros(self._m), -101, 0
+        A = self._trmm(1.0, Rinv, self._C_f, side=1, lower=0)  # C R^{-1}
         v = Rinv.T @ fq
         shift = A @ v
         self._model.update(A=A, bupper=hi + shift, blower=lo + shift, sense=sense)

@@ -4,8 +4,9 @@ What is checked, and against what:
 
 * the two back ends (the Clarabel data of ``_FastProblem`` and the DPP cvxpy
   problem) solve the same problem: equal optimal costs; the first inputs are
-  compared as well (the 1e-6 agreement asked for does not hold, see
-  ``test_backends_agree_on_first_input_to_1e_6``);
+  compared as well (the 1e-6 agreement asked for does not hold between the
+  two Clarabel back ends, see ``test_backends_agree_on_first_input_to_1e_6``;
+  the active-set back end meets it, ``tests/test_active_set.py``);
 * a solution satisfies the input set U'_{i|k} of Lemmas 2-3 (eqs. R-, R+,
   :func:`mpccert.constraints.input_set_bounds`) at every prediction step, and
   conversely any sequence built inside U'_{i|k} step by step is feasible for
@@ -280,7 +281,8 @@ def test_backends_agree_on_optimal_cost(name, tolerances, certs, fast, cvx, fast
         "the first inputs of the two back ends differ by up to ~2e-5 (5e-5 in larger samples) at 1e-10 "
         "tolerances and ~1e-3 (1.6e-2) at Clarabel's defaults; 8-21% of admissible states exceed 1e-6, "
         "while the optimal costs agree to <1e-8: J is flat along the difference (curvature ~ 2R = 0.02 "
-        "against J ~ 1e5), so a relative gap tolerance cannot pin u_0 to 1e-6"
+        "against J ~ 1e5), so a relative gap tolerance cannot pin u_0 to 1e-6. The active-set back end does "
+        "(tests/test_active_set.py::test_first_input_agrees_with_a_tight_solve_to_1e_6)"
     ),
 )
 @pytest.mark.parametrize("tolerances", ["default", "tight"])
@@ -326,7 +328,7 @@ def test_solver_settings_reach_clarabel_in_both_back_ends(certs, paper, fast, fa
     assert fast_tight["c-mpc"].step(x, 0).iterations > fast["c-mpc"].step(x, 0).iterations
 
 
-@pytest.mark.parametrize("backend", ["fast", "cvxpy"])
+@pytest.mark.parametrize("backend", ["fast", "cvxpy", "active-set"])
 def test_step_does_not_depend_on_history(backend, certs, paper, request):
     """step(x, k) is a function of (x, k): the same call gives the same result whatever was solved before."""
     cert = certs["c-mpc"]
@@ -340,7 +342,7 @@ def test_step_does_not_depend_on_history(backend, certs, paper, request):
     np.testing.assert_allclose(again.u, first.u, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize("backend", ["fast", "cvxpy"])
+@pytest.mark.parametrize("backend", ["fast", "cvxpy", "active-set"])
 def test_backend_solves_every_admissible_state(backend, certs, request):
     """Theorem 2: the problem is feasible for every admissible state; strictly convex, so it has a solution.
 

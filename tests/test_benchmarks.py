@@ -43,6 +43,38 @@ def test_main_json_smoke(bench, capsys):
     assert fast["failed"] == 0 and fast["agree"] == fast["compared"] == 5
 
 
+def test_active_set_rows_and_active_step_statistics(bench, capsys):
+    """The active-set row and, for every row, the statistics over the active steps and the max KKT residual."""
+    status = bench.main(["--steps", "6", "--backends", "fast,active-set,cvxpy", "--controllers", "c-mpc", "--json"])
+    assert status == 0
+    rows = {r["backend"]: r for r in json.loads(capsys.readouterr().out)}
+    assert set(rows) == {"fast", "active-set", "cvxpy"}
+    for r in rows.values():
+        assert {"active_steps", "active_median_ms", "active_p95_ms", "max_kkt"} <= set(r)
+        # from rest the first steps of C-MPC all have an active constraint
+        assert r["active_steps"] == 6
+        assert 0 < r["active_median_ms"] <= r["active_p95_ms"]
+        assert r["max_kkt"] is not None and r["max_kkt"] > 0
+    a = rows["active-set"]
+    assert a["failed"] == 0 and a["agree"] == 6
+    assert a["max_kkt"] <= 1e-9 and a["paths"] == {"active-set": 6}
+    assert rows["fast"]["max_kkt"] > a["max_kkt"]  # Clarabel's own multipliers: accurate to its tolerance
+
+
+def test_posterior_kkt_detects_a_non_optimal_point(bench, paper):
+    """The NNLS-fitted KKT residual is small at an optimum and large at a point that is not one."""
+    from mpccert.mpc import TrackingMPC, controller_certificate
+    from mpccert.simulate import initial_error_at_rest
+
+    cert = controller_certificate(paper, "d-mpc")
+    mpc = TrackingMPC(cert, backend="active-set")
+    x0 = initial_error_at_rest(paper.reference())
+    s = mpc.step(x0, 0)
+    rho = mpc.radii(0)
+    assert bench.posterior_kkt(mpc._condensed, x0, rho, s.u_pred) <= 1e-8
+    assert bench.posterior_kkt(mpc._condensed, x0, rho, 0.5 * s.u_pred) > 1e-3
+
+
 def test_casadi_formulation_matches_fast_path(bench, paper):
     pytest.importorskip("casadi")
     from mpccert.mpc import TrackingMPC, controller_certificate

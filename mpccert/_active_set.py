@@ -23,7 +23,8 @@ DAQP (a dual active-set solver), and a line search on the true objective
 (with a round-off allowance) damps the step.  It stops when the KKT residual
 of :func:`kkt_residual` at the QP solution, with the QP's multipliers, is
 below the tolerance.  Warm start across steps: the previous solution shifted
-by one step (last input 0) and its working set shifted by one stage.
+by one step (last input 0) as the first iterate, and the previous working
+set as DAQP's start (not shifted: see ``shift_working_set``).
 """
 
 from __future__ import annotations
@@ -232,10 +233,17 @@ class ActiveSetSolver:
         Outer (SQP) iterations before the path gives up.
     daqp_settings : dict, optional
         DAQP settings (default :data:`DAQP_SETTINGS`).
+    shift_working_set : bool, optional
+        Warm start DAQP from the previous step's working set shifted by one
+        stage (True) or as it was (False, the default).  The first iterate
+        is the shifted solution either way.  Measured on the paper run (40
+        steps, DAQP iterations per constrained step): C-MPC 45.4 shifted
+        against 15.5 unshifted, D-MPC 23.4 against 8.0; the answers are the
+        same (the working set is only a start).
     """
 
     def __init__(self, cond: Condensed, kkt_tol: float, max_iterations: int,
-                 daqp_settings: dict[str, Any] | None = None) -> None:
+                 daqp_settings: dict[str, Any] | None = None, *, shift_working_set: bool = False) -> None:
         import daqp
         from scipy.linalg.blas import dtrmm
         from scipy.linalg.lapack import dpotrf, dtrtri
@@ -246,6 +254,7 @@ class ActiveSetSolver:
         self.cond = cond
         self.kkt_tol = kkt_tol
         self.max_iterations = max_iterations
+        self.shift_working_set = shift_working_set
         m, n = cond.C.shape
         self._m, self._n = m, n
         self._eye = np.eye(n)
@@ -258,6 +267,10 @@ class ActiveSetSolver:
         st = self._model.settings
         st.update(DAQP_SETTINGS if daqp_settings is None else daqp_settings)
         self._model.settings = st
+        self._primal_tol = float(st["primal_tol"])
+        from scipy.linalg import cho_solve
+
+        self._cho_solve = cho_solve
         self._warm: tuple[int, FloatArray, np.ndarray] | None = None
         self.last_lam: FloatArray = np.zeros(m)
         self.last_kkt = math.nan
@@ -277,9 +290,12 @@ class ActiveSetSolver:
         if self._warm is not None and self._warm[0] == k - 1:
             _, U, sense = self._warm
             U0 = np.concatenate([U[INPUT_DIM:], np.zeros(INPUT_DIM)])
-            s = c.rows_per_stage
-            sense0 = np.zeros_like(sense)
-            sense0[:-s] = sense[s:]
+            if self.shift_working_set:
+                s = c.rows_per_stage
+                sense0 = np.zeros_like(sense)
+                sense0[:-s] = sense[s:]
+            else:
+                sense0 = sense.copy()
             return U0, sense0, True
         if U_cold is None:
             g, _ = c.parts(x0)
@@ -305,6 +321,47 @@ class ActiveSetSolver:
             return None, lam, int(flag), int(info["iterations"])
         return Rinv @ (np.asarray(w) - v), lam, 1, int(info["iterations"])
 
+    def _qp_fixed(self, hess: FloatArray, fq: FloatArray, lo: FloatArray, hi: FloatArray,
+                  sense: np.ndarray) -> tuple[FloatArray, FloatArray] | None:
+        """The QP solved on a given working set, or None when that set is not optimal for it.
+
+        The equality-constrained QP of the working set (its rows at the bound
+        their flag names) is solved through its Schur complement
+        ``S = C_A H^{-1} C_A'``; the result is the QP's solution exactly when
+        every multiplier has the sign of its side and every other row holds
+        (to DAQP's ``primal_tol``), which is checked.  Otherwise (a changed
+        working set, dependent rows) the caller hands the QP to DAQP.
+        """
+        act = np.flatnonzero(sense)
+        if act.size == 0 or act.size >= self._n:
+            return None
+        R, info = self._potrf(hess, lower=0, clean=1)
+        if info != 0:  # pragma: no cover - hess >= 2H > 0
+            return None
+        Rinv, info = self._trtri(R, lower=0)
+        if info != 0:  # pragma: no cover
+            return None
+        upper = sense[act] == _ACTIVE_UPPER
+        b = np.where(upper, hi[act], lo[act])
+        A = self.cond.C[act] @ Rinv
+        v = Rinv.T @ fq
+        S = A @ A.T
+        L, info = self._potrf(S, lower=1, clean=1)
+        if info != 0:
+            return None
+        rhs = b + A @ v
+        mu = -self._cho_solve((L, True), rhs, check_finite=False)
+        if not (np.all(mu[upper] > 0.0) and np.all(mu[~upper] < 0.0)):
+            return None
+        V = -(Rinv @ (v + A.T @ mu))
+        CV = self.cond.C @ V
+        tol = self._primal_tol
+        if np.any(CV > hi + tol) or np.any(CV < lo - tol):
+            return None
+        lam = np.zeros(self._m)
+        lam[act] = mu
+        return V, lam
+
     def solve(self, x0: FloatArray, rho: FloatArray, k: int, U_cold: FloatArray | None = None
               ) -> tuple[str, int, FloatArray | None]:
         """Solve step ``(x0, k)``; returns ``(message, outer iterations, U or None)``.
@@ -327,7 +384,12 @@ class ActiveSetSolver:
             hess = c.hessian(U, y0)
             grad = terms[0] + terms[1] + terms[2]
             fq = grad - hess @ U
-            V, lam, flag, n_qp = self._qp(hess, fq, lo, hi, sense)
+            fixed = self._qp_fixed(hess, fq, lo, hi, sense) if it > 1 else None
+            if fixed is not None:  # the working set of the last QP is still optimal: no DAQP call needed
+                V, lam = fixed
+                n_qp = 0
+            else:
+                V, lam, flag, n_qp = self._qp(hess, fq, lo, hi, sense)
             qp_iters += n_qp
             if V is None and np.any(sense):  # a warm working set DAQP could not use: start it cold
                 V, lam, flag, n_qp = self._qp(hess, fq, lo, hi, np.zeros_like(sense))

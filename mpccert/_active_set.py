@@ -380,11 +380,13 @@ class ActiveSetSolver:
         qp_iters = 0
         self.last_kkt = math.nan
         terms = c.gradient_terms(U, g, y0)
+        try_fixed, prev_res = True, math.inf
         for it in range(1, self.max_iterations + 1):
             hess = c.hessian(U, y0)
             grad = terms[0] + terms[1] + terms[2]
             fq = grad - hess @ U
-            fixed = self._qp_fixed(hess, fq, lo, hi, sense) if it > 1 else None
+            fixed = self._qp_fixed(hess, fq, lo, hi, sense) if (it > 1 and try_fixed) else None
+            used_fixed = fixed is not None
             if fixed is not None:  # the working set of the last QP is still optimal: no DAQP call needed
                 V, lam = fixed
                 n_qp = 0
@@ -408,6 +410,11 @@ class ActiveSetSolver:
                 self.last_lam, self.last_kkt, self.last_qp_iterations = lam, res, qp_iters
                 return (f"Solved (active set: {it} SQP iteration{'s' if it > 1 else ''}, {qp_iters} DAQP iterations, "
                         f"{int(np.count_nonzero(lam))} active rows{', warm' if warm else ''})"), it, V
+            if used_fixed and res > 1e-3 * prev_res:
+                # no quadratic progress on the fixed working set: its Schur complement (conditioned like
+                # C_A H^-1 C_A') has reached its accuracy; DAQP's factorisation goes further
+                try_fixed = False
+            prev_res = res
             d = V - U
             t = 1.0
             if feasible:

@@ -540,7 +540,7 @@ class TrackingMPC:
     scale_floor : float, optional
         Lower limit of the problem scale :math:`s` (see Notes); default 1.
     screen : bool, optional
-        Fast path only: first try the exact unconstrained solve of
+        Fast and active-set back ends: first try the exact unconstrained solve of
         :class:`_UnconstrainedScreen` (Newton on the condensed objective,
         accepted only when every constraint row holds strictly, in which
         case it is the constrained optimum); default True.  Most steps of a

@@ -316,7 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run the closed loop under C-MPC, D-MPC or Baseline and check its claims")
     _add_scenario_args(p)
     p.add_argument("--controller", choices=["c-mpc", "d-mpc", "baseline", "all"], default="all")
-    p.add_argument("--backend", choices=["fast", "cvxpy"], default="fast", help="MPC back end (default fast)")
+    p.add_argument("--backend", choices=["fast", "active-set", "cvxpy"], default="fast", help="MPC back end (default fast; mpccert.mpc.BACKENDS)")
     p.add_argument("--initial-error", metavar="P,V[,A,ETA]",
                    help="initial error in block order: 6 numbers (p~, v~) or 12; default: at rest at the origin")
     p.add_argument("--cascade", action="store_true", help="simulate the full nonlinear cascade")

@@ -168,3 +168,18 @@ def test_audit_subcommand_json(capsys):
     rows = json.loads(out)
     assert rows and all(set(r) == {"claim", "examples", "counterexamples", "worst_margin", "example"} for r in rows)
     assert all(r["counterexamples"] == 0 for r in rows)
+
+
+def test_backend_choices_are_the_mpc_back_ends():
+    from mpccert.cli import build_parser
+    from mpccert.mpc import BACKENDS
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    found = 0
+    for name in ("simulate", "report"):
+        parser = sub.choices[name]
+        action = next((a for a in parser._actions if a.dest == "backend"), None)
+        if action is not None:
+            assert set(action.choices) == set(BACKENDS), name
+            found += 1
+    assert found >= 1

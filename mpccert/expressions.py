@@ -85,13 +85,13 @@ MAX_DEPTH = 20
 """Deepest accepted nesting of parentheses, calls, powers and unary signs
 (a chain ``a + b - c + ...`` or ``a * b / c * ...`` counts as one level)."""
 MAX_NODES = 400
-"""Largest accepted expression, in syntax-tree nodes (the paper's ``-10 + 2*sin(2*t)`` has 11)."""
+"""Largest accepted expression, in syntax-tree nodes (the paper's ``-10 + 2*sin(2*t)`` has 10)."""
 MAX_LITERAL_DIGITS = 30
 """Longest accepted numeric literal, in characters."""
 MAX_EXPONENT = 64
 """Largest accepted absolute value of a constant exponent in ``a ** b``."""
 
-MAX_DERIVATIVE_NODES = 5000
+MAX_DERIVATIVE_NODES = 1000
 """Largest expression, in nodes, that is differentiated once more: symbolic
 derivatives can grow combinatorially (a product of n factors has an n-term
 derivative), so :func:`derivatives` stops before the cost runs away."""
@@ -450,7 +450,7 @@ def parse_expression(text: str, *, name: str = "expression") -> sympy.Expr:
         ) from exc
     except (ValueError, MemoryError, RecursionError) as exc:  # null bytes, pathological input
         raise ExpressionError(f"{name}: cannot parse {_preview(text)}: {exc}.") from None
-    nodes = sum(1 for _ in ast.walk(tree)) - 1
+    nodes = sum(1 for node in ast.walk(tree) if isinstance(node, (ast.expr, ast.keyword)))
     if nodes > MAX_NODES:
         raise ExpressionError(
             f"{name} has {nodes} syntax nodes (the limit is {MAX_NODES}): {_preview(text)}. "
@@ -567,14 +567,23 @@ def derivatives(expr: sympy.Expr, order: int, *, name: str = "expression") -> li
     [t**3, 3*t**2, 6*t]
     """
     out = [expr]
+    sizes = [expression_size(expr)]
     for k in range(order):
-        size = expression_size(out[-1])
-        if size > MAX_DERIVATIVE_NODES:
+        # the next derivative is predicted from the growth of the last step (a product of n
+        # factors grows about n-fold per step), so the expensive step is never started
+        predicted = sizes[-1] if k == 0 else sizes[-1] * sizes[-1] / max(sizes[-2], 1)
+        if sizes[-1] > MAX_DERIVATIVE_NODES or predicted > MAX_DERIVATIVE_NODES:
             what = "the expression" if k == 0 else f"its derivative of order {k}"
             raise ExpressionError(
-                f"{name}: {what} has {size} nodes (the limit is {MAX_DERIVATIVE_NODES}), too large to "
-                f"differentiate up to order {order}: {_preview(str(expr))}. Simplify the expression "
-                "(fewer factors in a product, less nesting)."
+                f"{name}: {what} has {sizes[-1]} nodes and the next one would have about {int(predicted)} "
+                f"(the limit is {MAX_DERIVATIVE_NODES} nodes), too large to differentiate up to order "
+                f"{order}: {_preview(str(expr))}. Simplify the expression (fewer factors in a product, less nesting)."
             )
         out.append(sympy.diff(out[-1], TIME))
+        sizes.append(expression_size(out[-1]))
+    if sizes[-1] > MAX_DERIVATIVE_NODES:
+        raise ExpressionError(
+            f"{name}: its derivative of order {order} has {sizes[-1]} nodes (the limit is "
+            f"{MAX_DERIVATIVE_NODES}): {_preview(str(expr))}. Simplify the expression."
+        )
     return out

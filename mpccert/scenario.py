@@ -109,6 +109,10 @@ input matrix vanishes below."""
 KAPPA_FRACTION_MIN = 1e-6
 """Smallest accepted ``certificate.kappa_fraction``: below it ``K = -kappa B^T M_c A`` is
 zero to round-off and ``A + B K`` is not Schur in floating point."""
+MAX_MARGIN_WORK = 200_000
+"""Cap on ``intervals * nodes``, where ``nodes`` is the size of the velocity and acceleration
+expressions of the reference (6 components; the paper: 520 * 30): the thrust margin evaluates
+them about 30 times per interval, at a cost that grows with their size."""
 MAX_GRID_POINTS = 4 * MAX_INTERVALS + 1
 """Points of the grid on which the reference is checked at load (``h/4`` apart, from ``t = 0``)."""
 
@@ -281,6 +285,15 @@ class Scenario:
         vehicle = self.vehicle()
         o = self.values["outer_loop"]
         n = round(self.values[""]["duration"] / o["h"]) + o["horizon"]
+        from .expressions import expression_size
+
+        nodes = sum(expression_size(e) for order in (1, 2) for e in ref.derivative_expr(order))
+        if n * nodes > MAX_MARGIN_WORK:
+            raise ScenarioError(
+                f"{self.source}: reference.position is too costly for this run: its velocity and acceleration "
+                f"have {nodes} expression nodes, times {n} sampling intervals = {n * nodes} (the cap is "
+                f"{MAX_MARGIN_WORK}). Simplify the expressions or shorten the run."
+            )
         grid = np.linspace(0.0, n * o["h"], min(4 * n + 1, MAX_GRID_POINTS))
         try:
             for k in range(5):

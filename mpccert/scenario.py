@@ -109,7 +109,7 @@ input matrix vanishes below."""
 KAPPA_FRACTION_MIN = 1e-6
 """Smallest accepted ``certificate.kappa_fraction``: below it ``K = -kappa B^T M_c A`` is
 zero to round-off and ``A + B K`` is not Schur in floating point."""
-MAX_MARGIN_WORK = 200_000
+MAX_MARGIN_WORK = 100_000
 """Cap on ``intervals * nodes``, where ``nodes`` is the size of the velocity and acceleration
 expressions of the reference (6 components; the paper: 520 * 30): the thrust margin evaluates
 them about 30 times per interval, at a cost that grows with their size."""
@@ -510,9 +510,18 @@ def _check_values(values: dict[str, dict[str, Any]], source: str) -> None:
         raise fail("vehicle.g", g, "must be > 0 (the gravitational acceleration in m/s^2, e.g. 9.81)")
     if not T_max > g:
         raise fail("vehicle.T_max", T_max, f"must exceed vehicle.g = {g:g} (the vehicle must be able to hover)")
+    from .stability import DEFAULT_CIRCLE_TOL
+
     for i, d in enumerate(veh["drag"]):
         if not d > 0:
             raise fail(f"vehicle.drag[{i}]", d, "must be > 0 (mass-normalised drag in 1/s; the paper assumes d > 0)")
+        if not d * h > 10 * DEFAULT_CIRCLE_TOL:
+            raise fail(
+                f"vehicle.drag[{i}]", d,
+                f"is too small for outer_loop.h = {h:g}: d h = {d * h:.3g} <= {10 * DEFAULT_CIRCLE_TOL:g}, so the "
+                "velocity eigenvalue e^(-d h) of A_d cannot be told from the integrator's 1 and A_d is "
+                "numerically not marginally stable", "Use a larger drag (the paper: 0.26 to 0.42 1/s).",
+            )
     _check_matrix(source, "vehicle.J", veh["J"], 3, "positive definite (the inertia)")
     for key in ("A", "C"):
         _check_matrix(source, f"vehicle.{key}", veh[key], 3, None)

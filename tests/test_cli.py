@@ -140,3 +140,112 @@ def test_audit_subcommand_json(capsys):
     rows = json.loads(out)
     assert rows and all(set(r) == {"claim", "examples", "counterexamples", "worst_margin", "example"} for r in rows)
     assert all(r["counterexamples"] == 0 for r in rows)
+
+
+# ------------------------------------------------------------------ exit statuses (issue 10)
+def test_version(capsys):
+    from mpccert import __version__
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"mpccert {__version__}"
+
+
+def test_internal_error_is_status_3_with_one_line(capsys, monkeypatch):
+    import mpccert.cli as cli
+
+    def broken(args):
+        print("partial table")
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(cli, "_cmd_certify", broken)
+    parser_args = ["certify", "--scenario", "paper"]
+    code, out, err = run(capsys, *parser_args)
+    assert code == cli.EXIT_INTERNAL_ERROR == 3
+    assert out == ""  # no partial output
+    assert err.count("\n") == 1 and "internal error: ZeroDivisionError: a bug" in err
+    assert err.rstrip().endswith("(rerun with --debug for the traceback)")
+    code, out, err = run(capsys, "--debug", *parser_args)
+    assert code == 3 and "Traceback" in err and "ZeroDivisionError" in err
+    assert err.splitlines()[-1].startswith("mpccert: error: internal error")
+
+
+def test_solver_error_is_status_3(capsys, monkeypatch):
+    import mpccert.cli as cli
+    from mpccert.errors import SolverError
+
+    def failing(args):
+        raise SolverError("the SDP solver reported 'infeasible_inaccurate'")
+
+    monkeypatch.setattr(cli, "_cmd_certify", failing)
+    code, out, err = run(capsys, "certify", "--scenario", "paper")
+    assert code == 3 and out == ""
+    assert err.startswith("mpccert: error: solver failure: the SDP solver") and err.count("\n") == 1
+
+
+def test_bad_input_prints_no_warnings_and_no_output(capsys, monkeypatch):
+    import warnings
+
+    import numpy as np
+
+    import mpccert.cli as cli
+    from mpccert.errors import InvalidParameterError
+
+    def noisy(args):
+        print("partial table")
+        with np.errstate(all="warn"):
+            np.log(np.zeros(1))  # a numpy RuntimeWarning
+        warnings.warn("something", RuntimeWarning)
+        raise InvalidParameterError("outer_loop.h must be > 0; got -1.")
+
+    monkeypatch.setattr(cli, "_cmd_certify", noisy)
+    code, out, err = run(capsys, "certify", "--scenario", "paper")
+    assert code == 2 and out == ""
+    assert err == "mpccert: error: outer_loop.h must be > 0; got -1.\n"
+
+
+def test_warnings_of_a_completed_run_are_one_line_each(capsys, monkeypatch):
+    import warnings
+
+    import mpccert.cli as cli
+
+    def ok(args):
+        print("table")
+        warnings.warn("first\nsecond line", RuntimeWarning)
+        warnings.warn("first\nsecond line", RuntimeWarning)
+        warnings.warn("old API", DeprecationWarning)
+        return 0
+
+    monkeypatch.setattr(cli, "_cmd_certify", ok)
+    code, out, err = run(capsys, "certify", "--scenario", "paper")
+    assert code == 0 and out == "table\n"
+    assert err == "mpccert: warning: RuntimeWarning: first second line\n"
+
+
+def test_report_out_empty_and_negative_examples_rejected_before_work(capsys, monkeypatch):
+    import time
+
+    import mpccert.cli as cli
+
+    def never(*args, **kwargs):
+        raise AssertionError("the scenario was loaded")
+
+    monkeypatch.setattr(cli, "paper_scenario", never)
+    t0 = time.perf_counter()
+    code, out, err = run(capsys, "report", "--scenario", "paper", "--out", "")
+    assert code == 2 and err == "mpccert: error: --out must name a directory; got ''. Give e.g. --out report.\n"
+    with pytest.raises(SystemExit) as info:
+        main(["report", "--scenario", "paper", "--audit", "--examples", "-5"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--examples: must be between 1 and" in err
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_load_scenario_of_a_non_path_is_a_clear_error():
+    from mpccert.errors import MpcCertError
+    from mpccert.scenario import load_scenario
+
+    with pytest.raises(MpcCertError, match=r"load_scenario needs a path.*got int 5.*parse_scenario"):
+        load_scenario(5)  # type: ignore[arg-type]

@@ -162,6 +162,8 @@ def mutations(draw: Any) -> tuple[list[str], Any]:
         op = draw(st.integers(0, 9))
         section, key = draw(st.sampled_from(KEYS))
         table = data if section == "" else data.setdefault(section, {})
+        if not isinstance(table, dict):  # an earlier edit replaced the section by a scalar
+            continue
         where = f"{section}.{key}" if section else key
         if op <= 3:  # a plausible number: the current value scaled
             cur = table.get(key)
@@ -182,6 +184,10 @@ def mutations(draw: Any) -> tuple[list[str], Any]:
             notes.append(f"{where} = {new!r}"[:120])
         elif op == 7:  # a hostile or random reference expression
             expr = draw(st.sampled_from(HOSTILE_EXPRESSIONS) | expressions())
+            reference = data.get("reference")
+            if not (isinstance(reference, dict) and isinstance(reference.get("position"), list)
+                    and len(reference["position"]) == 3):
+                continue
             if draw(st.booleans()):
                 i = draw(st.integers(0, 2))
                 data["reference"]["position"][i] = expr

@@ -426,3 +426,43 @@ def test_lemma2_literal_check_can_fail():
     fa = a * a_d[m - 1] - b * a_d[n - 1]
     fe = a * eta[m - 1] - b * eta[n - 1]
     assert abs(tu[0] - (rho - alpha * fa - beta * fe) / (1.0 - alpha - beta)) > 1.0
+
+
+# ------------------------------------------------------------------ size caps (issue 10)
+def test_sphere_polytope_caps_are_enforced_before_any_work():
+    import time
+
+    from mpccert.errors import InvalidParameterError
+    from mpccert.polytope import (
+        MAX_FACETS, MAX_FIBONACCI_VERTICES, MAX_GEODESIC_FREQUENCY, polytope_by_name, sphere_polytope,
+    )
+
+    t0 = time.perf_counter()
+    largest = sphere_polytope(MAX_FIBONACCI_VERTICES)
+    assert largest.facets <= MAX_FACETS
+    g = polytope_by_name(f"geodesic-{MAX_GEODESIC_FREQUENCY}")
+    assert g.facets <= MAX_FACETS
+    with pytest.raises(InvalidParameterError, match=rf"cap is {MAX_FACETS}.*Use at most {MAX_FIBONACCI_VERTICES}"):
+        sphere_polytope(MAX_FIBONACCI_VERTICES + 2)
+    with pytest.raises(InvalidParameterError, match=rf"frequency f <= {MAX_GEODESIC_FREQUENCY}"):
+        sphere_polytope(10 * (MAX_GEODESIC_FREQUENCY + 1) ** 2 + 2, method="geodesic")
+    for name in ["sphere-fibonacci-1000000", "geodesic-100", "geodesic-1000", "sphere-fibonacci-" + "9" * 30,
+                 "sphere-fibonacci-" + "9" * 5000]:
+        with pytest.raises(InvalidParameterError, match=r"above the cap") as info:
+            polytope_by_name(name)
+        msg = str(info.value)
+        assert len(msg) < 300
+        # the suggestion is the largest accepted member, never a larger one
+        suggested = int(msg.split("largest accepted is '")[1].split("'")[0].rsplit("-", 1)[1])
+        assert suggested in (MAX_FIBONACCI_VERTICES, MAX_GEODESIC_FREQUENCY)
+    assert time.perf_counter() - t0 < 30.0
+
+
+def test_geodesic_nearest_suggestion_stays_below_the_cap():
+    from mpccert.errors import InvalidParameterError
+    from mpccert.polytope import MAX_GEODESIC_FREQUENCY, sphere_polytope
+
+    f = MAX_GEODESIC_FREQUENCY
+    with pytest.raises(InvalidParameterError) as info:
+        sphere_polytope(10 * f * f + 1, method="geodesic")
+    assert f"(f = {f + 1})" not in str(info.value)

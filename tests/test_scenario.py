@@ -159,3 +159,53 @@ def test_updated_revalidates_and_round_trips(paper):
         paper.updated({"outer_loop.gama": 0.5})
     with pytest.raises(ScenarioError, match="outer_loop.h must be a number"):
         paper.updated({"outer_loop.h": "fast"})
+
+
+# ------------------------------------------------------------------ caps and numbers that do not fit a float (issue 10)
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda d: d.update(duration=1e300), r"sampling intervals .* above the cap of 2000"),
+        (lambda d: d.update(duration=1e6), r"sampling intervals .* above the cap"),
+        (lambda d: d["outer_loop"].update(h=1e-300), r"outer_loop\.h / outer_loop\.gamma = .* outside"),
+        (lambda d: d["outer_loop"].update(h=25.0), r"outer_loop\.h / outer_loop\.gamma = 250"),
+        (lambda d: d["outer_loop"].update(gamma=1e-300), r"outer_loop\.h / outer_loop\.gamma"),
+        (lambda d: d["outer_loop"].update(horizon=10**30), r"outer_loop\.horizon must be an integer between 1 and 50"),
+        (lambda d: d["outer_loop"].update(horizon=2**63 - 1), r"outer_loop\.horizon .*the cap"),
+        (lambda d: d["outer_loop"]["Q"].__setitem__(0, int("9" * 400)), r"outer_loop\.Q\[0\]: the integer .* does not fit a float"),
+        (lambda d: d["vehicle"].update(T_max=int("9" * 400)), r"vehicle\.T_max: the integer 999.*\.\.\. does not fit"),
+        (lambda d: d["vehicle"].update(T_max=float("inf")), r"vehicle\.T_max must be a finite number; got inf"),
+        (lambda d: d["outer_loop"].update(delta=float("nan")), r"outer_loop\.delta must be a finite number; got nan"),
+        (lambda d: d["certificate"].update(kappa_fraction=1e-300), r"certificate\.kappa_fraction must lie in \[1e-06, 1\)"),
+        (lambda d: d["certificate"].update(lu_factor=1.0), r"certificate\.lu_factor must be > 1"),
+        (lambda d: d["certificate"].update(theta_factor=0.5), r"certificate\.theta_factor must be >= 1"),
+        (lambda d: d["certificate"].update(mc_method="magic"), r"certificate\.mc_method must be 'lyapunov' or 'sdp'"),
+        (lambda d: d["simulation"].update(substeps=10**9), r"simulation\.substeps must be an integer between 1 and 1000"),
+        (lambda d: (d.update(duration=50.0), d["simulation"].update(substeps=1000)), r"1000 \* 1000 = 1000000 RK4 steps is above the cap"),
+        (lambda d: d["vehicle"].update(J=[1.0, -1.0, 1.0]), r"vehicle\.J must be positive definite"),
+        (lambda d: d["vehicle"].update(drag=[2.6e-7, 0.28, 0.42]), r"vehicle\.drag\[0\] is too small for outer_loop\.h"),
+        (lambda d: d["outer_loop"].update(R=[1.0, 1.0, 1e-14]), r"outer_loop\.R has condition number"),
+        (lambda d: d["inner_loop"].update(K_R_factor=0.0), r"inner_loop\.K_R_factor must be > 0"),
+        (lambda d: d["inner_loop"].update(k=[1.0, -5.0, 1.0]), r"inner_loop\.k\[1\] must be > 0"),
+        (lambda d: d["outer_loop"].update(polytope="geodesic-100"), r"outer_loop\.polytope: .* above the cap of 500 facets"),
+        (lambda d: d["reference"].update(yaw="sqrt(t)"), r"reference\.yaw: the yaw rate is not finite at t = 0\.0"),
+        (lambda d: d["reference"].update(yaw="0.2*t + I"), r"reference\.yaw: unknown symbol at column 9: 'I'"),
+        (lambda d: d["reference"]["position"].__setitem__(0, "2*cos(4*t) + sqrt(-1)"), r"reference\.position\[0\]: the value is complex"),
+        (lambda d: d["reference"]["position"].__setitem__(2, "-10 + log(t)"), r"reference\.position: the position is not finite at t = 0\.0"),
+        (lambda d: d["reference"]["position"].__setitem__(0, "t+" * 50000 + "t"), r"reference\.position\[0\] is 100001 characters long"),
+    ],
+)
+def test_caps_and_ranges_name_the_key(edit, match):
+    d = copy.deepcopy(_paper_dict())
+    edit(d)
+    with pytest.raises(MpcCertError, match=match) as info:
+        parse_scenario(d, source="s.toml")
+    assert str(info.value).startswith("s.toml: ")
+    assert len(str(info.value)) < 700
+
+
+def test_the_paper_is_far_inside_the_caps():
+    from mpccert import scenario as S
+
+    assert (25.0 + 20 * 0.05) / 0.05 < S.MAX_INTERVALS / 3
+    assert 20 < S.MAX_HORIZON and 25 < S.MAX_SUBSTEPS

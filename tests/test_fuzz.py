@@ -169,7 +169,10 @@ def mutations(draw: Any) -> tuple[list[str], Any]:
             cur = table.get(key)
             f = draw(factors)
             if isinstance(cur, (int, float)) and not isinstance(cur, bool):
-                new: Any = cur * f if isinstance(cur, float) else max(0, int(min(cur * f, 2**62)))
+                scaled = float(cur) * f
+                new: Any = scaled if isinstance(cur, float) else (
+                    max(0, int(min(scaled, 2.0**62))) if math.isfinite(scaled) else 2**62
+                )
             elif isinstance(cur, list) and cur and all(isinstance(v, (int, float)) for v in cur):
                 i = draw(st.integers(0, len(cur) - 1))
                 new = list(cur)

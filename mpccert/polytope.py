@@ -508,11 +508,12 @@ def _geodesic_points(frequency: int) -> FloatArray:
     return _symmetrised(pts, DEFAULT_MERGE_TOL)
 
 
-MAX_FACETS = 500
+MAX_FACETS = 720
 """Cap on the facets of a generated sphere polytope (:func:`sphere_polytope`): a larger one
 costs minutes (its hull, and ``facets/2`` rows per prediction step in every MPC solve)
 for a gain in volume of well under 1 %.  ``sphere-fibonacci-<n>`` has ``2n - 4`` facets
-(so ``n <= 252``), ``geodesic-<f>`` has ``20 f^2`` (so ``f <= 5``)."""
+(so ``n <= 362``, the largest of the default trade-off table), ``geodesic-<f>`` has
+``20 f^2`` (so ``f <= 6``)."""
 MAX_FIBONACCI_VERTICES = (MAX_FACETS + 4) // 2
 """Largest ``n`` of ``sphere-fibonacci-<n>`` (``2n - 4 <= MAX_FACETS``)."""
 MAX_GEODESIC_FREQUENCY = math.isqrt(MAX_FACETS // 20)

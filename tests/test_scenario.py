@@ -187,7 +187,7 @@ def test_updated_revalidates_and_round_trips(paper):
         (lambda d: d["outer_loop"].update(R=[1.0, 1.0, 1e-14]), r"outer_loop\.R has condition number"),
         (lambda d: d["inner_loop"].update(K_R_factor=0.0), r"inner_loop\.K_R_factor must be > 0"),
         (lambda d: d["inner_loop"].update(k=[1.0, -5.0, 1.0]), r"inner_loop\.k\[1\] must be > 0"),
-        (lambda d: d["outer_loop"].update(polytope="geodesic-100"), r"outer_loop\.polytope: .* above the cap of 500 facets"),
+        (lambda d: d["outer_loop"].update(polytope="geodesic-100"), r"outer_loop\.polytope: .* above the cap of 720 facets"),
         (lambda d: d["reference"].update(yaw="sqrt(t)"), r"reference\.yaw: the yaw rate is not finite at t = 0\.0"),
         (lambda d: d["reference"].update(yaw="0.2*t + I"), r"reference\.yaw: unknown symbol at column 9: 'I'"),
         (lambda d: d["reference"]["position"].__setitem__(0, "2*cos(4*t) + sqrt(-1)"), r"reference\.position\[0\]: the value is complex"),

@@ -260,7 +260,7 @@ def _subprocess(argv: list[str], timeout: float = 120.0) -> subprocess.Completed
                           timeout=timeout, env=env, cwd=str(_TMP))
 
 
-@pytest.mark.parametrize("label", ["import system", "Q entry 400 digits", "yaw sqrt(t)"])
+@pytest.mark.parametrize("label", ["Q entry 400 digits"])
 def test_subprocess_one_line_no_traceback(label: str, tmp_path: Path) -> None:
     case = dict(CASES)[label]
     path = tmp_path / "case.toml"

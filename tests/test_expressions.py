@@ -281,7 +281,7 @@ def test_derivatives():
 def test_derivative_blow_up_is_stopped_quickly():
     text = "*".join(f"sin({k}*t)" for k in range(1, 31))
     t0 = time.perf_counter()
-    with pytest.raises(ExpressionError, match=rf"nodes \(the limit is {ex.MAX_DERIVATIVE_NODES}\)"):
+    with pytest.raises(ExpressionError, match=rf"the limit is {ex.MAX_DERIVATIVE_NODES} nodes"):
         FlatReference([text, "0", "-10"], drag=DRAG)
     assert time.perf_counter() - t0 < 20.0
 

@@ -260,6 +260,7 @@ def simulate_outer_loop(
     steps: int | None = None,
     controller: str = "",
     samples_per_interval: int = 20,
+    disturbance: Any = None,
 ) -> SimulationResult:
     r"""Run the outer loop :math:`x_{k+1} = A_d x_k + B_d u_k` under the MPC.
 
@@ -281,6 +282,15 @@ def simulate_outer_loop(
     samples_per_interval : int, optional
         Fine-grid points per sampling interval for the inter-sample checks
         (endpoints included); default 20.
+    disturbance : object, optional
+        A disturbed plant for robustness studies, e.g.
+        :class:`~mpccert.sweep.PlantDisturbance`.  The controller keeps the
+        nominal model; the object supplies ``start(model, reference, K)``
+        (called once), ``measure(k, x)`` (the state the MPC sees),
+        ``step(k, x, u)`` (the next true state, instead of
+        :math:`A_d x + B_d u`), ``thrust_gain`` (the plant's thrust per
+        commanded thrust, applied to :math:`T(t)`) and ``describe()`` (stored
+        in ``result.extra["disturbance"]``).  Default: none, the exact loop.
 
     Returns
     -------
@@ -306,8 +316,10 @@ def simulate_outer_loop(
     solve_s = np.empty(K)
     iters = np.empty(K, dtype=np.int64)
     cost = np.empty(K)
+    if disturbance is not None:
+        disturbance.start(model, reference, K)
     for k in range(K):
-        st = mpc.step(xs[k], k)
+        st = mpc.step(xs[k] if disturbance is None else disturbance.measure(k, xs[k]), k)
         us[k] = st.u
         status.append(st.status)
         raw.append(st.raw_status)
@@ -315,7 +327,10 @@ def simulate_outer_loop(
         solve_s[k] = st.solve_s
         iters[k] = st.iterations
         cost[k] = st.cost
-        xs[k + 1] = model.A_d @ xs[k] + model.B_d @ st.u
+        if disturbance is None:
+            xs[k + 1] = model.A_d @ xs[k] + model.B_d @ st.u
+        else:
+            xs[k + 1] = disturbance.step(k, xs[k], st.u)
 
     # exact inter-sample a_d(t), eq. (a(t) coupled)
     tau = np.linspace(0.0, h, S)
@@ -330,6 +345,8 @@ def simulate_outer_loop(
     radius = np.repeat(np.asarray(cert.rho_k[:K]), S)
     gauge = np.max(np.abs(ad @ F.T), axis=1)
     thrust = np.linalg.norm(ad + reference.thrust_vector(t_fine), axis=1)
+    if disturbance is not None:
+        thrust = float(disturbance.thrust_gain) * thrust
     stage = np.einsum("ij,jk,ik->i", xs[:K], cert.Q, xs[:K]) + np.einsum("ij,jk,ik->i", us, cert.R, us)
     V = cert.terminal_cost(xs)
     wall = time.perf_counter() - t_start
@@ -341,4 +358,5 @@ def simulate_outer_loop(
         stage=stage, V=V, t_fine=t_fine, a_d_fine=ad, rho_fine=rho_fine,
         constraint_radius_fine=radius, polytope_gauge_fine=gauge, thrust_fine=thrust,
         T_max=margin.T_max, delta=margin.delta, wall_s=wall,
+        extra={} if disturbance is None else {"disturbance": disturbance.describe()},
     )

@@ -44,6 +44,7 @@ from .quadrotor import QuadrotorParameters
 from .reference import FlatReference
 from .report import write_report
 from .scenario import Scenario, load_scenario, paper_scenario
+from .sweep import PlantDisturbance, SweepResult, load_sweep, sweep
 from .simulate import SimulationResult, initial_error_at_rest, simulate_outer_loop
 from .stability import (
     Controllability,
@@ -117,6 +118,10 @@ __all__ = [
     "small_gain",
     "SmallGain",
     "SolverError",
+    "load_sweep",
+    "PlantDisturbance",
+    "sweep",
+    "SweepResult",
     "sphere_polytope",
     "ThrustMargin",
     "to_block",

@@ -259,6 +259,98 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return EXIT_OK if rep.holds else EXIT_CHECK_FAILED
 
 
+def _sweep_progress(done: int, total: int, elapsed: float) -> None:
+    """Progress with ETA for ``mpccert sweep`` on a terminal."""
+    eta = elapsed / done * (total - done) if done else float("nan")
+    _terminal_progress(f"ETA {eta:.0f} s" if done < total else f"{elapsed:.0f} s", done, total)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .sweep import SweepEngineError, load_sweep, run_sweep
+
+    out = Path(args.out)
+    if args.resume and not (out / "results.sqlite").exists():
+        raise _UsageError(f"--resume: {out / 'results.sqlite'} does not exist (nothing to resume); drop --resume to start")
+    if args.workers is not None and args.scheduler is not None:
+        raise _UsageError("--workers sizes the local cluster; it cannot be combined with --scheduler")
+    if args.workers is not None and args.workers < 1:
+        raise _UsageError(f"--workers must be >= 1; got {args.workers}")
+    if args.batch_size is not None and args.batch_size < 1:
+        raise _UsageError(f"--batch-size must be >= 1; got {args.batch_size}")
+    spec = load_sweep(args.file)
+    progress = _sweep_progress if sys.stderr.isatty() and not args.json else None
+    try:
+        res = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler, batch_size=args.batch_size,
+                        engine="serial" if args.serial else "dask", progress=progress)
+    except SweepEngineError as exc:
+        print(f"mpccert: error: {exc}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print(f"mpccert: interrupted; finished points are stored in {out / 'results.sqlite'}: re-run to resume",
+              file=sys.stderr)
+        return 130
+    figures: list[object] = []
+    if args.plot:
+        from ._sweep_plot import write_sweep_plots
+
+        figures = list(write_sweep_plots(out))
+    recs = res.records
+    summary = {
+        "out": str(out), "points": len(recs), "computed": res.computed, "skipped": res.skipped,
+        "errors": len(res.errors), "holds": sum(1 for r in recs if r.get("holds") is True),
+        "workers": res.workers, "wall_s": res.wall_s,
+        "files": [str(out / "results.sqlite"), str(out / "results.csv")] + [str(f) for f in figures],
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"sweep {spec.source}: {len(recs)} points ({res.computed} computed, {res.skipped} already done), "
+              f"{summary['errors']} raised, {res.wall_s:.1f} s on {res.workers or 'no'} Dask worker(s)")
+        if spec.compute.certificate:
+            print(f"certificate holds at {summary['holds']} of {len(recs)} points")
+        for name in spec.compute.closed_loop:
+            kept = sum(1 for r in recs if r.get(f"{name}.constraints_kept") is True)
+            viol = sum(1 for r in recs if r.get(f"{name}.violated_certified") is True)
+            print(f"{name}: constraints kept in {kept} of {len(recs)} runs; certified yet violated: {viol}")
+        print(f"wrote {out / 'results.sqlite'} (table points) and {out / 'results.csv'}"
+              + (f" and {len(figures)} figures + summary.md" if figures else ""))
+    return EXIT_OK
+
+
+def _cmd_sweep_plot(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ._sweep_plot import write_sweep_plots
+
+    out = Path(args.dir)
+    if not (out / "results.sqlite").exists():
+        raise _UsageError(f"{out / 'results.sqlite'} does not exist; run `mpccert sweep FILE --out {out}` first")
+    files = write_sweep_plots(out, metric=args.metric)
+    print(f"wrote {len(files)} files to {out}: " + ", ".join(Path(f).name for f in files))
+    return EXIT_OK
+
+
+def _add_sweep_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("sweep", help="run a design-space or robustness sweep on Dask (resumable)")
+    p.add_argument("file", help="sweep TOML file (docs/sweep.md)")
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory: results.sqlite, results.csv")
+    p.add_argument("--workers", type=int, help="workers of the local cluster (default: the number of cores)")
+    p.add_argument("--scheduler", metavar="ADDR", help="use an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    p.add_argument("--resume", action="store_true",
+                   help="continue a sweep in DIR (re-running does this too; --resume insists DIR has results)")
+    p.add_argument("--batch-size", type=int, help="points per Dask task (default: ~4 tasks per worker, at most 8)")
+    p.add_argument("--serial", action="store_true", help="compute in this process, without Dask")
+    p.add_argument("--plot", action="store_true", help="also write the maps and summary.md (as sweep-plot)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_sweep)
+    p = sub.add_parser("sweep-plot", help="maps, histograms and a Markdown summary of a sweep's results")
+    p.add_argument("dir", help="the sweep's output directory")
+    p.add_argument("--metric", help="metric shown in the maps (default rho_star, or the closed-loop RMSE)")
+    p.set_defaults(func=_cmd_sweep_plot)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``mpccert`` (exposed for the documentation)."""
     parser = _Parser(prog="mpccert", description="Stability certificates for the cascade MPC of quadcopters.")
@@ -301,6 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_args(p)
     _audit.configure_parser(p)
     p.set_defaults(func=lambda a: _audit.run_cli(a, _scenario(a)))
+    _add_sweep_parsers(sub)
     return parser
 
 

@@ -43,6 +43,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from ._sweep_disturbance import DISTURBANCE_KEYS, PlantDisturbance
+from ._sweep_plot import write_sweep_plots
 from .errors import MpcCertError, ScenarioError
 from .scenario import BUNDLED, SCHEMA, Scenario, bundled_text, load_scenario, paper_scenario, parse_scenario
 
@@ -53,6 +54,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 __all__ = [
     "SweepError",
+    "SweepEngineError",
     "Axis",
     "Compute",
     "SweepSpec",
@@ -67,6 +69,7 @@ __all__ = [
     "run_sweep",
     "sweep",
     "DISTURBANCE_KEYS",
+    "write_sweep_plots",
 ]
 
 CONTROLLER_NAMES = ("c-mpc", "d-mpc", "baseline")
@@ -76,6 +79,10 @@ _COMPUTE_KEYS = {"certificate", "closed_loop", "cascade", "backend"}
 
 class SweepError(ScenarioError):
     """A sweep file or sweep argument is invalid (the CLI exits with status 2)."""
+
+
+class SweepEngineError(MpcCertError, RuntimeError):
+    """The engine failed (a task kept failing on the cluster); finished points are stored (exit status 3)."""
 
 
 # ---------------------------------------------------------------- axes
@@ -102,6 +109,10 @@ class Axis:
 
 def _key_kind(key: str) -> str:
     """The value kind of an axis key ("number", "int", "string", ...; "disturbance" for those)."""
+    if key.startswith("label."):
+        if not key[6:]:
+            raise SweepError(f"axis {key!r}: a label axis needs a name, e.g. 'label.speed'.")
+        return "label"
     if key.startswith("disturbance."):
         name = key.split(".", 1)[1]
         if name not in DISTURBANCE_KEYS:
@@ -143,7 +154,7 @@ def _as_kind(key: str, kind: str, values: Sequence[Any], how: str) -> tuple[Any,
                 )
             out.append(int(r))
         return tuple(out)
-    if kind not in ("number", "disturbance"):
+    if kind not in ("number", "disturbance", "label"):
         raise SweepError(f"axis {key!r} takes {kind} values, which {how} cannot generate; use grid = [...].")
     return tuple(float(v) for v in values)
 
@@ -434,15 +445,17 @@ class SweepSpec:
         out = []
         for i, combo in enumerate(self._combinations()):
             params = dict(zip(self.keys, combo))
-            changes = {k: v for k, v in params.items() if not k.startswith("disturbance.")}
+            changes = {k: v for k, v in params.items() if not k.startswith(("disturbance.", "label."))}
             dist_table = {**self.disturbance, **{k.split(".", 1)[1]: v for k, v in params.items() if k.startswith("disturbance.")}}
             try:
                 resolved = self.base.updated(changes).to_dict() if changes else base_dict
             except ScenarioError as exc:
                 raise SweepError(f"{self.source}: point {i} ({_canonical(params)}): {exc}") from None
             dist = _disturbance_kwargs(dist_table, f"{self.source}: point {i}: ") if self.disturbed else None
+            labels = {k: v for k, v in params.items() if k.startswith("label.")}
             pid = hashlib.sha256(
-                _canonical({"scenario": resolved, "disturbance": dist, "compute": compute}).encode()
+                _canonical({"scenario": resolved, "disturbance": dist, "compute": compute, **(
+                    {"labels": labels} if labels else {})}).encode()
             ).hexdigest()[:16]
             if dist is not None and "seed" not in dist:
                 dist["seed"] = int(pid[:8], 16)
@@ -1174,7 +1187,10 @@ def _run_dask(payload: list[Any], base_dict: dict[str, Any], source: str, comput
                 try:
                     recs = fut.result()
                 except Exception as exc:  # the task itself failed (e.g. its workers kept dying)
-                    raise SweepError(f"a sweep task failed on the cluster: {_err(exc)}") from exc
+                    raise SweepEngineError(
+                        f"a sweep task failed on the cluster after its retries: {_err(exc)}; "
+                        f"finished points are stored, re-run to resume"
+                    ) from exc
                 arrived(recs)
                 fut.release()
         except BaseException:

@@ -261,7 +261,7 @@ def write_sweep_plots(out_dir: str | Path, *, metric: str | None = None) -> list
                          f"{', '.join(c for c in cols if not c.startswith('check.'))[:600]}.")
     files: list[Path] = []
     controllers = spec.get("compute", {}).get("closed_loop", [])
-    ok = [r for r in recs if not r.get("error")] or list(recs)
+    ok = list(recs)  # points that raised are drawn as gaps (their metrics are None)
     varying = _varying(spec, ok)
     numeric = [k for k in varying if all(isinstance(r.get(k), (int, float)) for r in ok)]
     if spec.get("disturbed") and controllers:

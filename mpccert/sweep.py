@@ -725,19 +725,24 @@ def _certificate_metrics(cert: Any, prefix: str = "") -> dict[str, Any]:
     return {k: _finite(v) for k, v in rec.items()}
 
 
-_CONSTRAINT_CHECKS = ("Lemma 1", "eq. (TV cons coupled)", "eq. (constraint), eq. (R(t))", "eq. (constraint)")
+# the physical constraints: the thrust band [delta, T_max] (eq. constraint) and the ball ||a_d|| <= rho(t)
+# (eq. TV cons coupled) that implies it; the polytope of Lemma 1 is the controller's own tighter set, reported
+# apart (it is met to the QP solver's accuracy, a few 1e-6 m/s^2, not to round-off)
+_CONSTRAINT_CHECKS = ("eq. (TV cons coupled)", "eq. (constraint), eq. (R(t))", "eq. (constraint)")
 
 
 def _closed_loop_metrics(result: Any, prefix: str) -> dict[str, Any]:
     checks = result.checks()
     kept = all(c.holds for c in checks if c.equation in _CONSTRAINT_CHECKS)
+    poly_kept = all(c.holds for c in checks if c.equation == "Lemma 1")
     rec = {
         f"{prefix}rmse_x": float(result.rmse[0]), f"{prefix}rmse_y": float(result.rmse[1]),
         f"{prefix}rmse_z": float(result.rmse[2]), f"{prefix}rmse_combined": result.rmse_combined,
         f"{prefix}min_ball_margin": result.min_ball_margin, f"{prefix}min_polytope_margin": result.min_polytope_margin,
         f"{prefix}min_thrust": result.min_thrust, f"{prefix}max_thrust": result.max_thrust,
         f"{prefix}fallbacks": int(result.fallbacks), f"{prefix}inaccurate": int(result.inaccurate),
-        f"{prefix}constraints_kept": bool(kept), f"{prefix}checks_hold": bool(all(c.holds for c in checks)),
+        f"{prefix}constraints_kept": bool(kept), f"{prefix}polytope_kept": bool(poly_kept),
+        f"{prefix}checks_hold": bool(all(c.holds for c in checks)),
         f"{prefix}wall_s": float(result.wall_s),
     }
     return {k: _finite(v) for k, v in rec.items()}

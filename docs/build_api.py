@@ -17,7 +17,7 @@ MODULES = [
     "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.mpc", "mpccert.simulate",
     "mpccert.study", "mpccert.scenario", "mpccert.report", "mpccert.plots", "mpccert.errors",
 ]
-OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.audit"]
+OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.audit", "mpccert.sweep"]
 
 
 def _signature(obj: object) -> str:

@@ -775,7 +775,7 @@ def evaluate_point(base: Scenario, point: SweepPoint, compute: Compute) -> dict[
             parse_scenario(base.to_dict(), source=base.source)
         _prime(scenario)
     except Exception as exc:  # the point's failure is data, not a crash
-        errors.append(("scenario", exc))
+        errors.append(("building the scenario", exc))
     if scenario is not None and compute.certificate:
         try:
             rec.update(_certificate_metrics(scenario.certify()))

@@ -70,3 +70,46 @@ def test_casadi_rows_skipped_without_casadi(bench, monkeypatch, capsys):
     rows = json.loads(captured.out)
     assert [r["backend"] for r in rows] == ["fast"]
     assert "casadi is not installed" in captured.err
+
+
+SWEEP_SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "sweep_scaling.py"
+
+
+@pytest.fixture(scope="module")
+def sweep_bench():
+    spec = importlib.util.spec_from_file_location("sweep_scaling_bench", SWEEP_SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    try:
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        sys.modules.pop(spec.name, None)
+
+
+def _check_sweep_rows(rows, kinds, engines):
+    assert {(r["kind"], r["engine"]) for r in rows} == {(k, e) for k in kinds for e in engines}
+    for r in rows:
+        assert r["errors"] == 0 and r["points"] > 0
+        assert r["points_per_s"] > 0 and r["compute_s"] > 0 and r["elapsed_s"] > 0
+        # the points' own compute fits in the elapsed time the workers had
+        assert r["compute_s"] <= r["elapsed_s"] * max(r["workers"], 1) * 1.05
+        assert r["overhead"] == pytest.approx((r["elapsed_s"] * max(r["workers"], 1) - r["compute_s"]) / r["compute_s"])
+    serial = [r for r in rows if r["engine"] == "serial"]
+    assert all(r["speedup"] == pytest.approx(1.0) for r in serial)
+
+
+def test_sweep_scaling_serial_smoke(sweep_bench, capsys):
+    assert sweep_bench.main(["--cert-points", "3", "--cl-points", "2", "--workers", "0", "--duration", "1.0",
+                             "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    _check_sweep_rows(rows, ["certificate", "closed-loop"], ["serial"])
+
+
+@pytest.mark.slow
+def test_sweep_scaling_dask_smoke(sweep_bench, capsys):
+    assert sweep_bench.main(["--cert-points", "4", "--cl-points", "0", "--workers", "1", "--duration", "1.0",
+                             "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    _check_sweep_rows(rows, ["certificate"], ["serial", "dask-1"])

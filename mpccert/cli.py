@@ -340,7 +340,7 @@ def _add_sweep_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore
     p.add_argument("--scheduler", metavar="ADDR", help="use an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
     p.add_argument("--resume", action="store_true",
                    help="continue a sweep in DIR (re-running does this too; --resume insists DIR has results)")
-    p.add_argument("--batch-size", type=int, help="points per Dask task (default: ~4 tasks per worker, at most 8)")
+    p.add_argument("--batch-size", type=int, help="points per Dask task (default: ~4 tasks per worker, at most 8, or 2 with closed loops)")
     p.add_argument("--serial", action="store_true", help="compute in this process, without Dask")
     p.add_argument("--plot", action="store_true", help="also write the maps and summary.md (as sweep-plot)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

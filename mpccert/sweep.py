@@ -725,24 +725,31 @@ def _certificate_metrics(cert: Any, prefix: str = "") -> dict[str, Any]:
     return {k: _finite(v) for k, v in rec.items()}
 
 
-# the physical constraints: the thrust band [delta, T_max] (eq. constraint) and the ball ||a_d|| <= rho(t)
-# (eq. TV cons coupled) that implies it; the polytope of Lemma 1 is the controller's own tighter set, reported
-# apart (it is met to the QP solver's accuracy, a few 1e-6 m/s^2, not to round-off)
-_CONSTRAINT_CHECKS = ("eq. (TV cons coupled)", "eq. (constraint), eq. (R(t))", "eq. (constraint)")
+CONSTRAINT_TOL = 1e-6
+"""Slack [m/s^2] on the constraints of ``constraints_kept`` (as :meth:`SimulationResult.checks`)."""
 
 
-def _closed_loop_metrics(result: Any, prefix: str) -> dict[str, Any]:
-    checks = result.checks()
-    kept = all(c.holds for c in checks if c.equation in _CONSTRAINT_CHECKS)
-    poly_kept = all(c.holds for c in checks if c.equation == "Lemma 1")
+def _closed_loop_metrics(result: Any, prefix: str, T_max: float, delta: float) -> dict[str, Any]:
+    r"""Figures of an outer-loop or cascade run.
+
+    ``constraints_kept``: the physical constraints, the thrust band
+    :math:`\delta \le T(t) \le T_{\max}` (eq. constraint) and the ball
+    :math:`\|a_d(t)\| \le \rho(t)` (eq. TV cons coupled), inter-sample, with
+    :data:`CONSTRAINT_TOL` slack; ``polytope_kept``: Lemma 1's
+    :math:`a_d(t) \in \rho_{0|k}\mathcal P`, reported apart because the QP
+    solver meets it only to a few 1e-6 m/s^2 (docs/paper-notes.md, note 42).
+    """
+    tol = CONSTRAINT_TOL
+    kept = (result.min_thrust >= delta - tol and result.max_thrust <= T_max + tol
+            and result.min_ball_margin >= -tol)
     rec = {
         f"{prefix}rmse_x": float(result.rmse[0]), f"{prefix}rmse_y": float(result.rmse[1]),
         f"{prefix}rmse_z": float(result.rmse[2]), f"{prefix}rmse_combined": result.rmse_combined,
         f"{prefix}min_ball_margin": result.min_ball_margin, f"{prefix}min_polytope_margin": result.min_polytope_margin,
         f"{prefix}min_thrust": result.min_thrust, f"{prefix}max_thrust": result.max_thrust,
         f"{prefix}fallbacks": int(result.fallbacks), f"{prefix}inaccurate": int(result.inaccurate),
-        f"{prefix}constraints_kept": bool(kept), f"{prefix}polytope_kept": bool(poly_kept),
-        f"{prefix}checks_hold": bool(all(c.holds for c in checks)),
+        f"{prefix}constraints_kept": bool(kept), f"{prefix}polytope_kept": bool(result.min_polytope_margin >= -tol),
+        f"{prefix}checks_hold": bool(all(c.holds for c in result.checks())),
         f"{prefix}wall_s": float(result.wall_s),
     }
     return {k: _finite(v) for k, v in rec.items()}
@@ -798,7 +805,8 @@ def evaluate_point(base: Scenario, point: SweepPoint, compute: Compute) -> dict[
                 x0[3:6] -= np.asarray(sim["initial_velocity"])
                 mpc = TrackingMPC(ccert, backend=compute.backend)
                 res = simulate_outer_loop(mpc, ref, margin, x0, controller=name, disturbance=dist)
-                rec.update(_closed_loop_metrics(res, pre))
+                T_max, delta = scenario["vehicle.T_max"], scenario["outer_loop.delta"]
+                rec.update(_closed_loop_metrics(res, pre, T_max, delta))
                 rec[f"{pre}violated_certified"] = bool(ccert.holds and not rec[f"{pre}constraints_kept"])
             except Exception as exc:
                 rec[f"{pre}error"] = _err(exc)
@@ -809,7 +817,7 @@ def evaluate_point(base: Scenario, point: SweepPoint, compute: Compute) -> dict[
                     from .cascade import simulate_cascade
 
                     cres = simulate_cascade(scenario, controller=name, backend=compute.backend)
-                    rec.update(_closed_loop_metrics(cres, f"{pre}cascade."))
+                    rec.update(_closed_loop_metrics(cres, f"{pre}cascade.", T_max, delta))
                 except Exception as exc:
                     rec[f"{pre}cascade.error"] = _err(exc)
                     errors.append((f"{name} cascade", exc))
@@ -1036,9 +1044,10 @@ def _batches(items: list[Any], size: int) -> list[list[Any]]:
     return [items[i:i + size] for i in range(0, len(items), size)]
 
 
-def _default_batch_size(n: int, workers: int) -> int:
-    # about four tasks per worker for load balance, at most 8 points per task so little is redone after a crash
-    return max(1, min(8, math.ceil(n / max(1, 4 * workers))))
+def _default_batch_size(n: int, workers: int, heavy: bool = False) -> int:
+    # about four tasks per worker for load balance; at most 8 certificate points (tens of ms each) or
+    # 2 closed-loop points (seconds each) per task, so little is redone after a crash and progress is fine-grained
+    return max(1, min(2 if heavy else 8, math.ceil(n / max(1, 4 * workers))))
 
 
 def run_sweep(
@@ -1181,7 +1190,7 @@ def _run_dask(payload: list[Any], base_dict: dict[str, Any], source: str, comput
                 )
                 own_client = client = Client(own_cluster)
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
-        size = batch_size or _default_batch_size(len(payload), n_workers)
+        size = batch_size or _default_batch_size(len(payload), n_workers, bool(compute.get("closed_loop")))
         # the base travels as its (small) TOML data; each worker parses and primes it once (_CACHE)
         futures = [
             client.submit(_run_batch, base_dict, source, compute, chunk, pure=False, retries=2)

@@ -457,3 +457,15 @@ def test_examples_are_valid_sweep_files():
     assert set(hg.keys) == {"outer_loop.h", "outer_loop.gamma"} and hg.base.name == "paper"
     rb = load_sweep(ROOT / "examples" / "robustness.toml")
     assert rb.disturbed and set(rb.compute.closed_loop) == {"c-mpc", "d-mpc"}
+
+
+@pytest.mark.slow
+def test_cascade_columns(base):
+    res = sweep_api(base, {"outer_loop.gamma": [0.1]}, compute={"closed_loop": ["d-mpc"], "cascade": True},
+                    engine="serial")
+    r = res[0]
+    assert r["error"] is None
+    for col in ("rmse_combined", "min_ball_margin", "min_thrust", "max_thrust", "constraints_kept"):
+        assert r[f"d-mpc.cascade.{col}"] is not None
+    # the cascade flies the nonlinear body: its RMSE differs from the outer loop's
+    assert r["d-mpc.cascade.rmse_combined"] != r["d-mpc.rmse_combined"]

@@ -102,8 +102,12 @@ def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, 
         from distributed import Client, LocalCluster
     for nw in workers_list:
         t0 = time.perf_counter()
-        cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=50)
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Port .* is already in use")
+            cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   dashboard_address=None, silence_logs=50)
         client = Client(cluster)
         try:
             client.wait_for_workers(nw)

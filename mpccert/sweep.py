@@ -1182,12 +1182,17 @@ def _run_dask(payload: list[Any], base_dict: dict[str, Any], source: str, comput
                 except (OSError, TimeoutError) as exc:
                     raise SweepError(f"cannot connect to the Dask scheduler {scheduler!r}: {exc}.") from None
             else:
+                import warnings
+
                 n = workers or (os.cpu_count() or 1)
-                own_cluster = LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                    dashboard_address=None, silence_logs=50,
-                    worker_dashboard_address=None,
-                )
+                with warnings.catch_warnings():
+                    # no dashboard; the scheduler's HTTP endpoint binds to the loopback address of the
+                    # scheduler, on 8787 or, when that is taken, any free port (the warning says so)
+                    warnings.filterwarnings("ignore", message="Port .* is already in use")
+                    own_cluster = LocalCluster(
+                        n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                        dashboard_address=None, silence_logs=50, worker_dashboard_address=None,
+                    )
                 own_client = client = Client(own_cluster)
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
         size = batch_size or _default_batch_size(len(payload), n_workers, bool(compute.get("closed_loop")))

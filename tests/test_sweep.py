@@ -64,11 +64,15 @@ def base(base_file):
 
 @pytest.fixture(scope="module")
 def cluster():
+    import warnings
+
     distributed = pytest.importorskip("distributed")
-    cl = distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
-        silence_logs=50,
-    )
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Port .* is already in use")  # another cluster on the machine
+        cl = distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
+            silence_logs=50,
+        )
     client = distributed.Client(cl)
     try:
         yield client

@@ -392,6 +392,16 @@ def test_plots_line_and_histograms(tmp_path, base):
     a = sweep_api(base, {"outer_loop.gamma": {"grid": [0.1, 0.2, 0.3]}}, engine="serial", out=tmp_path / "line")
     files = write_sweep_plots(tmp_path / "line")
     assert [p.name for p in files] == ["line.png", "summary.md"]
+    import mpccert
+
+    assert mpccert.sweep is sweep_api and a.column("outer_loop.gamma") == [0.1, 0.2, 0.3]
+    try:
+        import pandas  # noqa: F401
+    except ImportError:
+        with pytest.raises(ImportError, match="pip install pandas"):
+            a.dataframe()
+    else:  # pragma: no cover - pandas is optional
+        assert list(a.dataframe()["outer_loop.gamma"]) == [0.1, 0.2, 0.3]
     flips = [r["holds"] for r in a]
     assert flips[0] and not flips[-1]
     assert "holds flips on outer_loop.gamma between: 0.1 and 0.2" in (tmp_path / "line" / "summary.md").read_text() \

@@ -110,8 +110,11 @@ class Axis:
 def _key_kind(key: str) -> str:
     """The value kind of an axis key ("number", "int", "string", ...; "disturbance" for those)."""
     if key.startswith("label."):
-        if not key[6:]:
-            raise SweepError(f"axis {key!r}: a label axis needs a name, e.g. 'label.speed'.")
+        name = key[6:]
+        if not name or not all(ch.isalnum() or ch in "_-" for ch in name):
+            raise SweepError(
+                f"axis {key!r}: a label axis needs a name of letters, digits, '_' or '-', e.g. 'label.speed'."
+            )
         return "label"
     if key.startswith("disturbance."):
         name = key.split(".", 1)[1]

@@ -174,6 +174,7 @@ def test_zip_and_product():
         ({"base": "paper", "disturbance": {"wind_x": 1.0}, "compute": {"closed_loop": ["c-mpc"], "cascade": True}},
          "outer-loop"),
         ({"base": "paper", "axes": {"disturbance.gust": {"grid": [1.0]}}}, "disturbance.gust"),
+        ({"base": "paper", "axes": {'label.a"b': {"grid": [1.0]}}}, "label axis needs a name"),
     ],
 )
 def test_bad_sweep_files_name_the_key(data, match):

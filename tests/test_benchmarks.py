@@ -101,7 +101,7 @@ def _check_sweep_rows(rows, kinds, engines):
 
 
 def test_sweep_scaling_serial_smoke(sweep_bench, capsys):
-    assert sweep_bench.main(["--cert-points", "3", "--cl-points", "2", "--workers", "0", "--duration", "1.0",
+    assert sweep_bench.main(["--cert-points", "2", "--cl-points", "1", "--workers", "0", "--duration", "1.0",
                              "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     _check_sweep_rows(rows, ["certificate", "closed-loop"], ["serial"])

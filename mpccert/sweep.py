@@ -1082,7 +1082,8 @@ def run_sweep(
     engine : {"dask", "serial"}, optional
         ``"serial"`` evaluates in this process (no Dask), same records.
     batch_size : int, optional
-        Points per task; default about four tasks per worker, at most 8.
+        Points per task; default about four tasks per worker, at most 8
+        (certificate-only) or 2 (with closed loops).
     resume : bool, optional
         Skip points already in the database (default).  ``False`` refuses to
         reuse a directory that already has results.

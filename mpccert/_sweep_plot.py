@@ -208,15 +208,21 @@ def sweep_summary_markdown(spec: dict[str, Any], recs: Sequence[dict[str, Any]])
     if first_fail:
         lines += ["", "## Checks that fail", "", "| check | points failing | first failing point (sweep order) |",
                   "|---|---:|---|", *first_fail]
+    grid_keys = {a["key"] for a in spec.get("axes", []) if a.get("kind") == "grid"}
     varying = [k for k in _varying(spec, recs) if all(isinstance(r.get(k), (int, float)) for r in recs)]
-    if varying and (len(varying) == 1 or spec.get("combine") == "zip"):
+    # flips along an axis mean something for an ordered grid, not for random draws (Monte Carlo)
+    if varying and varying[0] in grid_keys and not spec.get("disturbed") and (
+            len(varying) == 1 or spec.get("combine") == "zip"):
         flags = (["holds"] if spec.get("compute", {}).get("certificate", True) else []) + [
             f"{c}.{f}" for c in spec.get("compute", {}).get("closed_loop", []) for f in ("certified", "constraints_kept")]
+        flip_lines = []
         for flag in flags:
             flips = flip_points(recs, varying[0], flag)
             if flips:
-                lines.append(f"- {flag} flips on {varying[0]} between: "
+                flip_lines.append(f"- {flag} flips on {varying[0]} between: "
                              + "; ".join(f"{a:g} and {b:g}" for a, b in flips))
+        if flip_lines:
+            lines += ["", f"## Where a flag flips along {varying[0]}", "", *flip_lines]
     if errs:
         lines += ["", "## Points that raised", "", "| point | error |", "|---|---|"]
         for r in errs[:10]:

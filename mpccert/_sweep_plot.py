@@ -149,7 +149,8 @@ def _line(recs: Sequence[dict[str, Any]], kx: str, metrics: Sequence[str], path:
     return path
 
 
-def _histograms(recs: Sequence[dict[str, Any]], controllers: Sequence[str], path: Path) -> Path:
+def _histograms(recs: Sequence[dict[str, Any]], controllers: Sequence[str], path: Path,
+                T_max: float | None = None) -> Path:
     import matplotlib.pyplot as plt
 
     quantities = [("rmse_combined", "combined RMSE [m]"), ("min_ball_margin", "min ball margin [m/s²]"),
@@ -162,6 +163,8 @@ def _histograms(recs: Sequence[dict[str, Any]], controllers: Sequence[str], path
             if v.size:
                 kept = _kept_fraction(recs, c)
                 ax.hist(v, bins=min(30, max(5, v.size // 5)), alpha=0.55, label=f"{c} (kept all: {kept:.0%})")
+        if q == "max_thrust" and T_max is not None:
+            ax.axvline(T_max, color="r", ls="--", lw=1.2, label=f"T_max = {T_max:g}")
         ax.set_xlabel(label)
         ax.legend(fontsize=7)
     fig.suptitle("robustness runs; 'kept all' = fraction of runs that kept every constraint", fontsize=9)
@@ -271,7 +274,8 @@ def write_sweep_plots(out_dir: str | Path, *, metric: str | None = None) -> list
     varying = _varying(spec, ok)
     numeric = [k for k in varying if all(isinstance(r.get(k), (int, float)) for r in ok)]
     if spec.get("disturbed") and controllers:
-        files.append(_histograms(ok, controllers, out / "histograms.png"))
+        t_axis = any(a["key"] == "vehicle.T_max" for a in spec.get("axes", []))
+        files.append(_histograms(ok, controllers, out / "histograms.png", None if t_axis else spec.get("T_max")))
     elif spec.get("combine") == "zip" and numeric:  # one dimension, however many axes move along it
         metrics = [metric] + [f"{c}.rmse_combined" for c in controllers if f"{c}.rmse_combined" != metric]
         files.append(_line(ok, numeric[0], metrics, out / "line.png"))

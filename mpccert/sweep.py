@@ -478,7 +478,7 @@ class SweepSpec:
             "source": self.source, "base": self.base.source, "combine": self.combine,
             "axes": [{"key": a.key, "kind": a.kind, "values": list(a.values)} for a in self.axes],
             "compute": self.compute.to_dict(), "disturbance": self.disturbance, "disturbed": self.disturbed,
-            "points": len(self),
+            "points": len(self), "T_max": self.base["vehicle.T_max"], "delta": self.base["outer_loop.delta"],
         }
 
 

@@ -1140,7 +1140,7 @@ def run_sweep(
     payload = [(p.index, p.params, p.point_id, p.changes, p.disturbance) for p in todo]
     try:
         if todo and engine == "serial":
-            size = batch_size or 1
+            size = batch_size or _default_batch_size(len(todo), 1, bool(spec.compute.closed_loop))
             for chunk in _batches(payload, size):
                 arrived(_run_batch(base_dict, spec.base.source, compute, chunk))
         elif todo:

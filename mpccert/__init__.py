@@ -45,6 +45,7 @@ from .reference import FlatReference
 from .report import write_report
 from .rigorous import RigorousProof
 from .scenario import Scenario, load_scenario, paper_scenario
+from .sweep import PlantDisturbance, SweepResult, load_sweep, sweep
 from .simulate import SimulationResult, initial_error_at_rest, simulate_outer_loop
 from .stability import (
     Controllability,
@@ -120,6 +121,10 @@ __all__ = [
     "small_gain",
     "SmallGain",
     "SolverError",
+    "load_sweep",
+    "PlantDisturbance",
+    "sweep",
+    "SweepResult",
     "sphere_polytope",
     "ThrustMargin",
     "to_block",

@@ -442,7 +442,7 @@ class SweepSpec:
         yield from itertools.product(*(a.values for a in self.axes))
 
     def points(self) -> list[SweepPoint]:
-        """Every point, validated: a value the scenario rejects raises :class:`SweepError`."""
+        """Every point with its key; a point whose values the scenario rejects is kept (its row records the error)."""
         base_dict = self.base.to_dict()
         compute = self.compute.to_dict()
         out = []
@@ -452,8 +452,11 @@ class SweepSpec:
             dist_table = {**self.disturbance, **{k.split(".", 1)[1]: v for k, v in params.items() if k.startswith("disturbance.")}}
             try:
                 resolved = self.base.updated(changes).to_dict() if changes else base_dict
-            except ScenarioError as exc:
-                raise SweepError(f"{self.source}: point {i} ({_canonical(params)}): {exc}") from None
+            except ScenarioError:
+                # A value the scenario rejects (out of range, an h that does not divide the
+                # duration, ...) is a point that raises: evaluate_point records the error and the
+                # sweep goes on.  Its key is the base plus the requested changes.
+                resolved = {"base": base_dict, "invalid_changes": changes}
             dist = _disturbance_kwargs(dist_table, f"{self.source}: point {i}: ") if self.disturbed else None
             labels = {k: v for k, v in params.items() if k.startswith("label.")}
             pid = hashlib.sha256(

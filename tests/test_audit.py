@@ -93,7 +93,9 @@ def test_paper_audit_json_and_table(paper_audit):
 
 def test_audit_catches_lambda_over_100(paper_certificate):
     broken = dataclasses.replace(paper_certificate, lam=paper_certificate.lam / 100)
-    (t1, term) = audit(broken, examples=100, claims=["theorem1", "terminal"])
+    # The terminal claim's counterexamples lie at ||x|| ~ 100 (margin -0.72 at -100 e_1, +0.003 at -e_1):
+    # 100 examples found none once the float certificate's values moved in the last digits; 400 do.
+    (t1, term) = audit(broken, examples=400, claims=["theorem1", "terminal"])
     assert t1.counterexamples >= 1 and t1.worst_margin < 0
     x = np.array(t1.example["x"])
     assert theorem1_margin(broken, x) < 0  # the reported example is a counterexample

@@ -322,11 +322,12 @@ def test_a_point_that_raises_is_recorded_and_the_others_finish(cluster, base, tm
     assert len(res) == 3
     bad = [r for r in res if r["error"]]
     assert len(bad) == 1 and bad[0]["outer_loop.gamma"] == -0.1
-    assert bad[0]["error_class"] == "InvalidParameterError" and "gamma" in bad[0]["error"]
+    # the scenario rejects the value at load (issue 10), so the point records a ScenarioError naming the key
+    assert bad[0]["error_class"] == "ScenarioError" and "outer_loop.gamma" in bad[0]["error"]
     assert all(r["holds"] is True for r in res if not r["error"])
     with open(tmp_path / "results.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 3 and "InvalidParameterError" in [r for r in rows if r["error"]][0]["error"]
+    assert len(rows) == 3 and "ScenarioError" in [r for r in rows if r["error"]][0]["error"]
 
 
 def test_interrupted_sweep_resumes_without_recomputing(cluster, base, tmp_path):

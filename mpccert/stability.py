@@ -245,7 +245,7 @@ class Controllability:
     worst_eigenvalue : complex
         The eigenvalue at which the minimum is attained.
     kalman_rank : int
-        ``numpy.linalg.matrix_rank`` of python-control's ``ctrb(A, B)``
+        ``numpy.linalg.matrix_rank`` of the Kalman matrix :math:`[B, AB, \dots, A^{n-1}B]`
         (default tolerance); a cross-check only, since the controllability
         matrix of a finely sampled system is badly conditioned.
     n : int
@@ -288,8 +288,6 @@ def controllability(A: Any, B: Any, *, tol: float = 1e-10) -> Controllability:
     >>> controllability([[1.0, 0.0], [0.0, 0.5]], [[0.0], [1.0]]).holds
     False
     """
-    import control  # local: python-control is only needed for the cross-check
-
     A, B = _as_pair(A, B)
     tol = as_scalar("tol", tol, positive=True)
     n = A.shape[0]
@@ -301,7 +299,12 @@ def controllability(A: Any, B: Any, *, tol: float = 1e-10) -> Controllability:
         s = float(np.linalg.svd(M, compute_uv=False)[-1]) / scale
         if s < margin:
             margin, worst = s, complex(lam)
-    rank = int(np.linalg.matrix_rank(np.asarray(control.ctrb(A, B))))
+    # Kalman cross-check, [B, AB, ..., A^{n-1}B] built here: importing python-control for it
+    # cost about 5 s per process (scipy.signal), more than the whole certificate.
+    blocks = [B]
+    for _ in range(n - 1):
+        blocks.append(A @ blocks[-1])
+    rank = int(np.linalg.matrix_rank(np.hstack(blocks)))
     return Controllability(bool(margin > tol), float(margin), worst, rank, n, tol)
 
 

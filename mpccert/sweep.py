@@ -384,6 +384,25 @@ class SweepPoint:
     disturbance: dict[str, Any] | None = field(repr=False, default=None)
 
 
+def _wrong_type(base: Scenario, key: str, value: Any) -> bool:
+    """Whether ``value`` has another kind than the base scenario's value at ``key`` (number, string, list)."""
+    try:
+        old = base[key]
+    except (KeyError, ScenarioError):
+        return False
+
+    def kind(v: Any) -> str:
+        if isinstance(v, bool):
+            return "bool"
+        if isinstance(v, (int, float, np.integer, np.floating)):
+            return "number"
+        if isinstance(v, (list, tuple, np.ndarray)):
+            return "list"
+        return type(v).__name__
+
+    return old is not None and kind(old) != kind(value)
+
+
 def _canonical(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=float)
 
@@ -452,10 +471,13 @@ class SweepSpec:
             dist_table = {**self.disturbance, **{k.split(".", 1)[1]: v for k, v in params.items() if k.startswith("disturbance.")}}
             try:
                 resolved = self.base.updated(changes).to_dict() if changes else base_dict
-            except ScenarioError:
-                # A value the scenario rejects (out of range, an h that does not divide the
-                # duration, ...) is a point that raises: evaluate_point records the error and the
-                # sweep goes on.  Its key is the base plus the requested changes.
+            except ScenarioError as exc:
+                # A value of the wrong type is a bad sweep file; a value of the right type that the
+                # scenario rejects (out of range, an h that does not divide the duration, ...) is a
+                # point that raises: evaluate_point records the error and the sweep goes on.  Its key
+                # is the base plus the requested changes.
+                if any(_wrong_type(self.base, k, v) for k, v in changes.items()):
+                    raise SweepError(f"{self.source}: point {i} ({_canonical(params)}): {exc}") from None
                 resolved = {"base": base_dict, "invalid_changes": changes}
             dist = _disturbance_kwargs(dist_table, f"{self.source}: point {i}: ") if self.disturbed else None
             labels = {k: v for k, v in params.items() if k.startswith("label.")}

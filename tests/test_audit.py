@@ -51,9 +51,16 @@ KEYS = {"claim", "examples", "counterexamples", "worst_margin", "example"}
 
 @pytest.fixture(scope="module")
 def paper_audit(paper):
+    """The audit of the paper at its default budget (a study of about a minute: slow tests only)."""
     t0 = time.perf_counter()
     results = audit(paper)
     return results, time.perf_counter() - t0
+
+
+@pytest.fixture(scope="module")
+def small_paper_audit(paper):
+    """The same audit at a budget of 20 examples per claim (default suite)."""
+    return audit(paper, examples=20)
 
 
 @pytest.fixture(scope="module")
@@ -67,6 +74,7 @@ def violating_certificate():
 
 
 # --------------------------------------------------------- the audit
+@pytest.mark.slow
 def test_paper_audit_finds_no_counterexample(paper_audit):
     # Its speed is a benchmark figure (the closing notes give it), not a timed unit test.
     results, _ = paper_audit
@@ -81,8 +89,13 @@ def test_paper_audit_finds_no_counterexample(paper_audit):
             assert r.examples > 200
 
 
-def test_paper_audit_json_and_table(paper_audit):
-    results, _ = paper_audit
+def test_small_paper_audit_finds_no_counterexample(small_paper_audit):
+    assert [r.key for r in small_paper_audit] == [c.key for c in CLAIMS]
+    assert all(r.counterexamples == 0 and r.worst_margin >= 0.0 for r in small_paper_audit)
+
+
+def test_paper_audit_json_and_table(small_paper_audit):
+    results = small_paper_audit
     data = json.loads(json.dumps([r.to_dict() for r in results]))
     assert all(set(d) == KEYS for d in data)
     assert all("[" in d["claim"] for d in data)  # name + paper reference

@@ -599,3 +599,18 @@ def test_non_square_M_c(base):
 def test_bad_tolerances(kwargs, name):
     with pytest.raises(ValueError, match=rf"^{name} must"):
         marginal_stability(A_D, **kwargs)
+
+
+def test_kalman_rank_matches_python_control():
+    import control
+
+    rng = np.random.default_rng(7)
+    for n, m in ((4, 1), (6, 2), (12, 3)):
+        A = rng.standard_normal((n, n))
+        B = rng.standard_normal((n, m))
+        B_deficient = np.zeros((n, m))
+        B_deficient[0] = 1.0
+        A_diag = np.diag(np.arange(1.0, n + 1))
+        for A_, B_ in ((A, B), (A_diag, B_deficient)):
+            expected = int(np.linalg.matrix_rank(np.asarray(control.ctrb(A_, B_))))
+            assert controllability(A_, B_).kalman_rank == expected

@@ -94,14 +94,16 @@ SCHEMA: dict[str, dict[str, _Key]] = {
 BUNDLED = {"paper": "paper.toml"}
 """Bundled scenarios by name."""
 
-MAX_INTERVALS = 2000
-"""Cap on the number of sampling intervals ``(duration + horizon h) / h`` (the paper: 520)."""
+MAX_INTERVALS = 100_000
+"""Cap on the number of sampling intervals ``(duration + horizon h) / h`` (the paper: 520; a
+one-hour mission at h = 0.05 s: 72 020, whose float certificate takes about 2 s)."""
 MAX_HORIZON = 50
 """Cap on the prediction horizon ``outer_loop.horizon`` (the paper: 20)."""
 MAX_SUBSTEPS = 1000
 """Cap on ``simulation.substeps`` (RK4 steps per sample; the paper's run: 25)."""
-MAX_RK4_STEPS = 100_000
-"""Cap on the RK4 steps of a cascade run, ``(duration / h) * substeps`` (the paper: 12 500)."""
+MAX_RK4_STEPS = 2_000_000
+"""Cap on the RK4 steps of a cascade run, ``(duration / h) * substeps`` (the paper: 12 500; a
+one-hour mission: 1 800 000, a few minutes of simulation)."""
 H_OVER_GAMMA = (1e-3, 50.0)
 """Accepted range of ``outer_loop.h / outer_loop.gamma`` (the paper: 0.5).  Outside it the
 discretised filter is numerically degenerate: ``e^{-h/gamma}`` underflows above, the
@@ -109,10 +111,11 @@ input matrix vanishes below."""
 KAPPA_FRACTION_MIN = 1e-6
 """Smallest accepted ``certificate.kappa_fraction``: below it ``K = -kappa B^T M_c A`` is
 zero to round-off and ``A + B K`` is not Schur in floating point."""
-MAX_MARGIN_WORK = 100_000
+MAX_MARGIN_WORK = 5_000_000
 """Cap on ``intervals * nodes``, where ``nodes`` is the size of the velocity and acceleration
 expressions of the reference (6 components; the paper: 520 * 30): the thrust margin evaluates
-them about 30 times per interval, at a cost that grows with their size."""
+them about 30 times per interval, at a cost that grows with their size (a one-hour run of the
+paper's reference: 2.2 million)."""
 MAX_GRID_POINTS = 4 * MAX_INTERVALS + 1
 """Points of the grid on which the reference is checked at load (``h/4`` apart, from ``t = 0``)."""
 

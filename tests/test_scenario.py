@@ -165,7 +165,7 @@ def test_updated_revalidates_and_round_trips(paper):
 @pytest.mark.parametrize(
     "edit, match",
     [
-        (lambda d: d.update(duration=1e300), r"sampling intervals .* above the cap of 2000"),
+        (lambda d: d.update(duration=1e300), r"sampling intervals .* above the cap of 100000"),
         (lambda d: d.update(duration=1e6), r"sampling intervals .* above the cap"),
         (lambda d: d["outer_loop"].update(h=1e-300), r"outer_loop\.h / outer_loop\.gamma = .* outside"),
         (lambda d: d["outer_loop"].update(h=25.0), r"outer_loop\.h / outer_loop\.gamma = 250"),
@@ -181,7 +181,7 @@ def test_updated_revalidates_and_round_trips(paper):
         (lambda d: d["certificate"].update(theta_factor=0.5), r"certificate\.theta_factor must be >= 1"),
         (lambda d: d["certificate"].update(mc_method="magic"), r"certificate\.mc_method must be 'lyapunov' or 'sdp'"),
         (lambda d: d["simulation"].update(substeps=10**9), r"simulation\.substeps must be an integer between 1 and 1000"),
-        (lambda d: (d.update(duration=50.0), d["simulation"].update(substeps=1000)), r"1000 \* 1000 = 1000000 RK4 steps is above the cap"),
+        (lambda d: (d.update(duration=150.0), d["simulation"].update(substeps=1000)), r"3000 \* 1000 = 3000000 RK4 steps is above the cap"),
         (lambda d: d["vehicle"].update(J=[1.0, -1.0, 1.0]), r"vehicle\.J must be positive definite"),
         (lambda d: d["vehicle"].update(drag=[2.6e-7, 0.28, 0.42]), r"vehicle\.drag\[0\] is too small for outer_loop\.h"),
         (lambda d: d["outer_loop"].update(R=[1.0, 1.0, 1e-14]), r"outer_loop\.R has condition number"),

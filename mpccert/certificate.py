@@ -608,6 +608,8 @@ class Certificate:
                 lines += [f"  {c.key}: {c.status}: {c.reason}" for c in bad]
         else:
             lines += ["", "All checks hold." if not bad else f"{len(bad)} check(s) FAIL."]
+            lines.append("(Floating-point checks within the stated tolerances, rho(j) sampled: estimated, not "
+                         "proved; --rigorous proves them in ball arithmetic.)")
         return "\n".join(lines)
 
     def to_markdown(self) -> str:

@@ -156,6 +156,9 @@ def build_blocks(
         ),
         _Para(
             ("**Verdict: every hypothesis and inequality of Theorems 1–3 and Lemma 4 holds for this design**"
+             + ("" if getattr(cert, "rigorous", False) else
+                " (floating-point checks with ρ(j) sampled — estimated, not proved; "
+                "`mpccert certify --rigorous` proves them)")
              if cert.holds else f"**Verdict: {len(cert.failed)} check(s) FAIL — the guarantees of Theorem 3 do not apply**"),
             "ok" if cert.holds else "fail",
         ),

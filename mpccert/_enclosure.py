@@ -212,6 +212,24 @@ class _Emitter:
         )
 
 
+def _as_expr(e: Any, where: str) -> sympy.Expr:
+    """A sympy expression or a real number as a sympy expression; a string is refused, never parsed.
+
+    ``sympy.sympify`` would evaluate a string (it calls ``eval``): text must come through
+    :func:`mpccert.expressions.parse_expression`.
+    """
+    if isinstance(e, sympy.Expr):
+        return e
+    if isinstance(e, (int, np.integer)) and not isinstance(e, bool):
+        return sympy.Integer(int(e))
+    if isinstance(e, (float, np.floating)):
+        return sympy.Float(float(e))
+    raise ExpressionError(
+        f"{where}: the enclosure takes sympy expressions (or real numbers); got {type(e).__name__} "
+        f"{str(e)[:80]!r}. Parse text with mpccert.expressions.parse_expression first."
+    )
+
+
 def compile_arb(exprs: Sequence[sympy.Expr], t: sympy.Symbol, *, where: str = "reference") -> Callable[[Any], tuple[Any, ...]]:
     """Compile sympy expressions in ``t`` into ``F(x) -> tuple of arb`` (common subexpressions shared).
 
@@ -229,7 +247,7 @@ def compile_arb(exprs: Sequence[sympy.Expr], t: sympy.Symbol, *, where: str = "r
     ExpressionError
         For a node outside the whitelist (see :data:`ALLOWED_FUNCTIONS`) or another free symbol.
     """
-    exprs = [sympy.sympify(e) for e in exprs]
+    exprs = [_as_expr(e, where) for e in exprs]
     replacements, reduced = sympy.cse(exprs, symbols=sympy.numbered_symbols("_x"), optimizations=None)
     names: dict[sympy.Symbol, str] = {}
     emit = _Emitter(t, names, where)
@@ -283,7 +301,7 @@ class ThrustBalls:
                 f"thrust_expr, as on FlatReference); {type(reference).__name__} has neither. Use a "
                 f"FlatReference, or only the float estimate ThrustMargin.rho_k."
             )
-        comps = [sympy.sympify(e) for e in (vec if vec is not None else [scalar])]
+        comps = [_as_expr(e, "reference thrust") for e in (vec if vec is not None else [scalar])]
         t = getattr(reference, "time_symbol", None)
         if t is None:
             free = set().union(*(c.free_symbols for c in comps))

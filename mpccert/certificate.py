@@ -777,22 +777,15 @@ def certify(
     if rigorous:
         if not isinstance(margin, ThrustMargin):
             raise InvalidParameterError(f"margin must be a ThrustMargin; got {type(margin).__name__}.")
-        enclose = getattr(margin, "enclosure", None)
-        if not callable(enclose):
-            raise InvalidParameterError(
-                "rigorous=True needs proved bounds of rho(j) from ThrustMargin.enclosure(), which this "
-                "ThrustMargin does not provide."
-            )
         t0 = time.perf_counter()
-        enc = enclose()
+        enc = margin.enclosure()
         t_enc = time.perf_counter() - t0
         bounds_arg = (enc.lower, enc.upper)
-    cert = _certify(
+    return _certify(
         model, margin, polytope, Q, R, N, Q_layout=Q_layout, mc_method=mc_method,
         kappa_fraction=kappa_fraction, lu_factor=lu_factor, theta_factor=theta_factor,
         tolerances=tolerances, rho_bounds=bounds_arg, enclosure_seconds=t_enc,
     )
-    return cert
 
 
 def _certify(

@@ -353,3 +353,19 @@ def test_kink_where_the_branches_cross_is_enclosed():
     assert e.all_converged
     for j in range(m.rho_k.size):
         check_interval(e, ref, T_max, delta, 0.1, j, float(m.rho_k[j]), smooth=True)
+
+
+def test_a_string_thrust_is_refused_not_evaluated(tmp_path):
+    # A duck-typed reference whose thrust_expr is text: sympify would eval it; the enclosure refuses it.
+    canary = tmp_path / "canary"
+
+    class TextThrust:
+        thrust_expr = f"__import__('pathlib').Path({str(canary)!r}).touch() or 20"
+
+        def thrust(self, times):
+            return np.full(np.shape(np.atleast_1d(times)), 20.0)
+
+    m = ThrustMargin(TextThrust(), 30.0, 1.0, 0.1, duration=0.5, horizon=1)
+    with pytest.raises(ExpressionError, match="takes sympy expressions"):
+        m.enclosure()
+    assert not canary.exists()

@@ -454,26 +454,21 @@ def test_hgamma_grid_matches_pointwise_condition():
 
 
 # ------------------------------------------- the vectorised float mode against the old loop
-def _old_rho_k(margin, samples_per_interval=32, xtol=1e-10):
-    """The previous algorithm, kept here as the reference: one bounded scalar minimisation
-    (scipy's ``minimize_scalar``) per local minimum of the samples of rho, endpoints included."""
-    import scipy.optimize
+def _old_rho_k(margin):
+    """The previous algorithm, as the benchmark keeps it (benchmarks/certify_speed.py: old_rho_k)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
 
-    S, h = samples_per_interval, margin.h
-    n = margin.steps + margin.horizon
-    grid = h * (np.arange(n)[:, None] + np.linspace(0.0, 1.0, S)[None, :])
-    values = margin.rho(grid.ravel()).reshape(grid.shape)
-    idx = np.argmin(values, axis=1)
-    rho_k = values[np.arange(n), idx].copy()
-    padded = np.pad(values, ((0, 0), (1, 1)), constant_values=np.inf)
-    local = (values <= padded[:, :-2]) & (values <= padded[:, 2:])
-    for j, i in zip(*np.nonzero(local)):
-        lo, hi = grid[j, max(i - 1, 0)], grid[j, min(i + 1, S - 1)]
-        res = scipy.optimize.minimize_scalar(
-            lambda s: float(margin.rho(s)[0]), bounds=(lo, hi), method="bounded", options={"xatol": xtol * h}
-        )
-        rho_k[j] = min(rho_k[j], float(res.fun))
-    return rho_k
+    name = "_certify_speed_reference"
+    module = sys.modules.get(name)
+    if module is None:
+        path = Path(__file__).resolve().parents[1] / "benchmarks" / "certify_speed.py"
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module  # dataclasses in the script look themselves up here
+        spec.loader.exec_module(module)
+    return module.old_rho_k(margin)
 
 
 def _agree_with_old(margin):

@@ -256,7 +256,13 @@ class ThrustMargin:
         xtol = as_scalar("xtol", xtol, positive=True)
 
         n = self._steps + self._horizon
-        lo_T, lo_t, hi_T, hi_t = self._thrust_extrema(n, S, xtol * self._h)
+        exact = getattr(reference, "thrust_extrema", None)
+        if callable(exact):
+            # a piecewise polynomial reference: exact extrema per interval, split at its knots
+            lo_T, lo_t, hi_T, hi_t = _exact_thrust_extrema(exact, n, self._h)
+        else:
+            lo_T, lo_t, hi_T, hi_t = self._thrust_extrema(n, S, xtol * self._h)
+        self._exact = callable(exact)
         lower = lo_T - self._delta          # branch T_bar - delta, at the smallest T_bar
         upper = self._T_max - hi_T          # branch T_max - T_bar, at the largest T_bar
         use_upper = upper < lower
@@ -306,6 +312,17 @@ class ThrustMargin:
     def rho_k(self) -> FloatArray:
         r""":math:`\rho(j) = \min_{[t_j, t_{j+1}]}\rho`, ``j = 0 .. K+N-1`` (eq. R(k)), read-only."""
         return self._rho_k
+
+    @property
+    def exact(self) -> bool:
+        r"""Whether :attr:`rho_k` holds exact interval minima (a piecewise polynomial reference).
+
+        For a reference with ``thrust_extrema(a, b)`` (:class:`~mpccert.trajectories.PolynomialReference`)
+        the extrema of :math:`\bar T` on every interval come from the roots of
+        :math:`d\bar T^2/dt` on each segment, the intervals split at the knots: no sampling, so no dip
+        is missed (up to floating-point round-off; it is still not a proof, see :meth:`enclosure`).
+        """
+        return bool(getattr(self, "_exact", False))
 
     @property
     def argmin_times(self) -> FloatArray:
@@ -492,6 +509,13 @@ class ThrustMargin:
             f"the reference is infeasible: rho(t) = {float(rho[first]):.6g} <= 0 first at "
             f"t = {t0:.6g} s ({which}); {fix}."
         )
+
+
+def _exact_thrust_extrema(extrema: Any, n: int, h: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``reference.thrust_extrema`` on the intervals ``[j h, (j+1) h]``, ``j < n`` (fresh writable arrays)."""
+    j = np.arange(n, dtype=np.float64)
+    lo_T, lo_t, hi_T, hi_t = extrema(j * h, (j + 1.0) * h)
+    return tuple(np.array(x, dtype=np.float64) for x in (lo_T, lo_t, hi_T, hi_t))  # type: ignore[return-value]
 
 
 def _readonly_enclosure(lower: FloatArray, upper: FloatArray, rtol: float, converged: Any, evaluations: int, seconds: float) -> RhoEnclosure:

@@ -29,7 +29,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["Scenario", "load_scenario", "paper_scenario", "parse_scenario", "SCHEMA", "BUNDLED"]
+__all__ = ["Scenario", "load_scenario", "paper_scenario", "parse_scenario", "build_reference", "SCHEMA", "BUNDLED", "REFERENCE_KEYS"]
 
 _REQUIRED = object()
 
@@ -57,8 +57,17 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "tau_g": _Key("numbers3", (0.0, 0.0, 0.0), "gyroscopic torque tau_g [N m]"),
     },
     "reference": {
-        "position": _Key("strings3", _REQUIRED, "p_bar(t): three expressions in t [m], NED"),
-        "yaw": _Key("string", "0", "heading psi_bar(t) [rad]"),
+        "kind": _Key("string", "expressions", "'expressions', 'polynomial', 'waypoints' or 'samples' (see REFERENCE_KEYS)"),
+        "position": _Key("strings3", None, "kind 'expressions' (required): p_bar(t), three expressions in t [m], NED"),
+        "yaw": _Key("string", None, "heading psi_bar(t) [rad], an expression in t; default '0' (not with yaw_coefficients / yaw_waypoints)"),
+        "durations": _Key("data", None, "kinds 'polynomial', 'waypoints' (required): segment durations [s], each > 0"),
+        "coefficients": _Key("data", None, "kind 'polynomial' (required): per segment the x, y, z coefficient lists, ascending powers of tau = t - t_start"),
+        "yaw_coefficients": _Key("data", None, "kind 'polynomial': per segment one yaw coefficient list [rad]"),
+        "waypoints": _Key("data", None, "kind 'waypoints' (required): [x, y, z] points [m], NED, joined by minimum snap"),
+        "yaw_waypoints": _Key("data", None, "kind 'waypoints': heading at each waypoint [rad]"),
+        "closed": _Key("bool", False, "kinds 'polynomial', 'waypoints': a closed course flown lap after lap"),
+        "file": _Key("string", None, "kind 'samples' (required): CSV t,x,y,z[,yaw], path relative to the scenario file"),
+        "degree": _Key("int", 5, "kind 'samples': spline degree, 5 to 9"),
     },
     "outer_loop": {
         "h": _Key("number", _REQUIRED, "MPC sampling period [s]"),
@@ -165,6 +174,14 @@ def _convert(where: str, kind: str, value: Any) -> Any:
     if kind == "string":
         if not isinstance(value, str):
             raise bad("a string")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise bad("true or false")
+        return value
+    if kind == "data":  # nested lists, checked by the section's own validation (_check_reference)
+        if not isinstance(value, list):
+            raise bad("a list")
         return value
     if kind == "numbers3":
         if not (isinstance(value, list) and len(value) == 3 and all(_is_number(v) for v in value)):
@@ -290,7 +307,9 @@ class Scenario:
         n = round(self.values[""]["duration"] / o["h"]) + o["horizon"]
         from .expressions import expression_size
 
-        nodes = sum(expression_size(e) for order in (1, 2) for e in ref.derivative_expr(order))
+        nodes = sum(expression_size(e) for order in (1, 2) for e in ref.derivative_expr(order)) \
+            if hasattr(ref, "derivative_expr") else 0
+        _check_reference_covers(self.values, ref, self.source)
         if n * nodes > MAX_MARGIN_WORK:
             raise ScenarioError(
                 f"{self.source}: reference.position is too costly for this run: its velocity and acceleration "
@@ -338,15 +357,10 @@ class Scenario:
         return self._once("model", lambda: OuterLoopModel(drag=v["drag"], gamma=o["gamma"], h=o["h"]), "outer_loop.h, outer_loop.gamma")
 
     def reference(self) -> Any:
-        """The :class:`~mpccert.reference.FlatReference` of ``[reference]``."""
-        from .reference import FlatReference
-
+        """The reference of ``[reference]``: a :class:`~mpccert.reference.FlatReference` (``kind =
+        "expressions"``) or a :class:`~mpccert.trajectories.PolynomialReference` (the other kinds)."""
         v, r = self.values["vehicle"], self.values["reference"]
-        return self._once(
-            "reference",
-            lambda: FlatReference(r["position"], r["yaw"], g=v["g"], drag=v["drag"]),
-            "reference.",
-        )
+        return self._once("reference", lambda: build_reference(r, g=v["g"], drag=v["drag"]), "reference.")
 
     def vehicle(self) -> Any:
         """The :class:`~mpccert.quadrotor.QuadrotorParameters` of ``[vehicle]``."""
@@ -412,8 +426,13 @@ class Scenario:
         )
 
 
-def parse_scenario(data: dict[str, Any], *, source: str = "<memory>") -> Scenario:
+def parse_scenario(data: dict[str, Any], *, source: str = "<memory>", base_dir: str | Path | None = None) -> Scenario:
     """Validate a scenario given as a dict (the parsed TOML) and fill in defaults.
+
+    ``base_dir`` is the directory a relative ``reference.file`` is read from (:func:`load_scenario`
+    passes the scenario file's directory; default: the current directory).  The path is stored
+    resolved (absolute), so :meth:`Scenario.updated` and :meth:`Scenario.to_dict` keep pointing at
+    the same file.
 
     Raises
     ------
@@ -456,6 +475,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<memory>") -> Scenari
                 out[key] = spec.default
         values[section] = out
     _check_values(values, source)
+    _check_reference(values["reference"], source, base_dir)
     scenario = Scenario(values, source)
     scenario._validate()
     return scenario
@@ -615,7 +635,7 @@ def load_scenario(path: str | Path) -> Scenario:
         data = tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{p}: not valid TOML: {exc}.") from exc
-    return parse_scenario(data, source=str(p))
+    return parse_scenario(data, source=str(p), base_dir=p.resolve().parent)
 
 
 def bundled_text(name: str) -> str:
@@ -628,3 +648,94 @@ def bundled_text(name: str) -> str:
 def paper_scenario(name: str = "paper") -> Scenario:
     """The bundled scenario ``name`` (default: the paper's case study)."""
     return parse_scenario(tomllib.loads(bundled_text(name)), source=f"bundled:{name}")
+
+
+# ---------------------------------------------------------------------- [reference]
+REFERENCE_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "expressions": (("position",), ("yaw",)),
+    "polynomial": (("durations", "coefficients"), ("yaw", "yaw_coefficients", "closed")),
+    "waypoints": (("waypoints", "durations"), ("yaw", "yaw_waypoints", "closed")),
+    "samples": (("file",), ("degree",)),
+}
+"""Per ``reference.kind``: its (required, optional) keys; ``kind`` itself is allowed with each."""
+
+
+def _check_reference(ref: dict[str, Any], source: str, base_dir: str | Path | None) -> None:
+    """The ``[reference]`` section: the kind, the keys it takes, and the sample file's path.
+
+    Keys of another kind are rejected (a key that would be ignored is a mistake), required keys of
+    the kind must be given.  A relative ``file`` is resolved against ``base_dir`` and stored
+    absolute.  The values themselves are checked when the reference is built
+    (:func:`build_reference`), with messages naming the key.
+    """
+    kind = ref["kind"]
+    if kind not in REFERENCE_KEYS:
+        raise ScenarioError(
+            f"{source}: reference.kind must be one of {', '.join(repr(k) for k in REFERENCE_KEYS)}; got {_preview(kind)}."
+        )
+    required, optional = REFERENCE_KEYS[kind]
+    defaults = {k: spec.default for k, spec in SCHEMA["reference"].items()}
+    given = {k for k, v in ref.items() if k != "kind" and v != defaults[k]}
+    extra = sorted(given - set(required) - set(optional))
+    if extra:
+        raise ScenarioError(
+            f"{source}: {', '.join('reference.' + k for k in extra)} not used by reference.kind = {kind!r}; "
+            f"its keys are {', '.join(required + optional)}. Remove {'them' if len(extra) > 1 else 'it'} or change the kind."
+        )
+    for key in required:
+        if ref[key] is None:
+            raise ScenarioError(
+                f"{source}: missing required key reference.{key} for reference.kind = {kind!r} "
+                f"({SCHEMA['reference'][key].doc})."
+            )
+    if kind == "samples":
+        path = Path(ref["file"]).expanduser()
+        if not path.is_absolute():
+            path = Path(base_dir if base_dir is not None else Path.cwd()) / path
+        ref["file"] = str(path.resolve())
+
+
+def build_reference(ref: dict[str, Any], *, g: float, drag: Any) -> Any:
+    """Build the reference of a validated ``[reference]`` section (see :data:`REFERENCE_KEYS`).
+
+    Raises
+    ------
+    MpcCertError
+        From the reference kind, with a message that names the argument (the key of the section).
+    """
+    from .reference import FlatReference
+    from .trajectories import PolynomialReference, read_samples
+
+    kind = ref["kind"]
+    yaw = ref.get("yaw")
+    if kind == "expressions":
+        return FlatReference(ref["position"], "0" if yaw is None else yaw, g=g, drag=drag)
+    if kind == "polynomial":
+        return PolynomialReference.from_segments(
+            ref["durations"], ref["coefficients"], ref["yaw_coefficients"], yaw=yaw, g=g, drag=drag,
+            periodic=ref["closed"],
+        )
+    if kind == "waypoints":
+        return PolynomialReference.from_waypoints(
+            ref["waypoints"], ref["durations"], yaw=yaw, yaw_waypoints=ref["yaw_waypoints"],
+            closed=ref["closed"], g=g, drag=drag,
+        )
+    t, p, psi = read_samples(ref["file"])
+    return PolynomialReference.from_samples(t, p, psi, degree=ref["degree"], g=g, drag=drag)
+
+
+def _check_reference_covers(values: dict[str, dict[str, Any]], ref: Any, source: str) -> None:
+    """The run plus the horizon must lie where the reference is defined (or held, or repeated)."""
+    covered = getattr(ref, "covered_until", None)
+    if not callable(covered):
+        return
+    o = values["outer_loop"]
+    needed = values[""]["duration"] + o["horizon"] * o["h"]
+    until = covered()
+    if needed > until * (1 + 1e-12):
+        raise ScenarioError(
+            f"{source}: the run needs the reference until duration + outer_loop.horizon * outer_loop.h = "
+            f"{needed:g} s, but the {ref.kind} reference ends at {until:g} s and cannot be held there (it does "
+            f"not end at rest). Shorten duration to at most {until - o['horizon'] * o['h']:g} s, or "
+            f"{'log a longer flight' if ref.kind == 'samples' else 'end the trajectory at rest'}."
+        )

@@ -338,7 +338,7 @@ class PolynomialReference(FlatOutputReference):
             for the degree (at least ``2 * degree + 2``, so that the resolution check has as many),
             a degree outside 5..9, too many samples (:data:`MAX_SAMPLES`).
         """
-        from scipy.interpolate import PPoly, make_interp_spline
+        from scipy.interpolate import make_interp_spline
 
         if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or not 5 <= int(degree) <= 9:
             raise InvalidParameterError(
@@ -382,15 +382,14 @@ class PolynomialReference(FlatOutputReference):
         Y = np.unwrap(Y)
         data = np.column_stack([P, Y])
         spline = make_interp_spline(ts0, data, k=k)
-        pp = PPoly.from_spline(spline)
-        x = pp.x
-        keep = np.diff(x) > 0
-        c = pp.c[:, :-1][:, keep] if pp.c.shape[1] == x.size else pp.c[:, keep]
-        breaks = x[np.concatenate([keep, [False]])]
-        durations = np.diff(np.concatenate([breaks, [x[np.flatnonzero(keep)[-1] + 1]]]))
-        asc = c[::-1]                         # (deg+1, m, 4) ascending in tau = t - x_i
-        coeffs = np.transpose(asc[:, :, :3], (1, 2, 0))   # (m, 3, deg+1)
-        ycoeffs = np.transpose(asc[:, :, 3], (1, 0))       # (m, deg+1)
+        # the spline's pieces, in ascending powers of tau = t - t_i: the Taylor coefficients at each
+        # breakpoint (a B-spline evaluates the piece to the right of a knot there)
+        breaks = np.unique(spline.t[(spline.t >= ts0[0]) & (spline.t <= ts0[-1])])
+        durations = np.diff(breaks)
+        left = breaks[:-1]
+        asc = np.stack([spline(left, nu=j) / math.factorial(j) for j in range(k + 1)], axis=-1)  # (m, 4, k+1)
+        coeffs = asc[:, :3, :]
+        ycoeffs = asc[:, 3, :]
         # the fit: residual at the samples, and the resolution check (every other sample)
         resid = float(np.max(np.abs(spline(ts0)[:, :3] - P)))
         half = make_interp_spline(ts0[::2], data[::2], k=k)
@@ -572,11 +571,8 @@ class PolynomialReference(FlatOutputReference):
         c = self.thrust_squared_coefficients()
         dc = _poly_derivative(c, 1)
         T = np.diff(self._breaks)
-        pts = [self._breaks]
-        for i in range(c.shape[0]):
-            roots = _real_roots(dc[i], float(T[i]))
-            if roots.size:
-                pts.append(self._breaks[i] + roots)
+        seg, roots = _real_roots_batch(dc, T)
+        pts = [self._breaks, self._breaks[seg] + roots]
         lap = np.unique(np.concatenate(pts))
         if not self._periodic:
             return lap[lap <= t_end]
@@ -638,32 +634,48 @@ def _first_per_id(vals: FloatArray, pts: FloatArray, ids: npt.NDArray[np.intp], 
     return out_v, out_t
 
 
-def _real_roots(c: FloatArray, length: float) -> FloatArray:
-    """Real roots (and near-real ones) of the ascending polynomial ``c`` in ``[0, length]``."""
-    c = np.array(c, dtype=np.float64)
-    scale = float(np.max(np.abs(c))) if c.size else 0.0
-    if scale == 0.0:
-        return np.empty(0)
-    # drop leading coefficients that are zero to round-off (in the scaled variable s = tau / length)
-    s_c = c * length ** np.arange(c.size)
-    s_scale = float(np.max(np.abs(s_c)))
-    nz = np.flatnonzero(np.abs(s_c) > 1e-14 * s_scale)
-    if nz.size == 0 or nz[-1] == 0:
-        return np.empty(0)
-    s_c = s_c[: nz[-1] + 1]
-    r = np.polynomial.polynomial.polyroots(s_c)
-    r = r[np.abs(r.imag) <= 1e-3 * (1.0 + np.abs(r.real))].real
-    r = r[(r >= -1e-9) & (r <= 1.0 + 1e-9)]
-    if r.size == 0:
-        return r
-    # Newton polish on the scaled polynomial
-    dp = np.polynomial.polynomial.polyder(s_c)
-    for _ in range(3):
-        fv = np.polynomial.polynomial.polyval(r, s_c)
-        dv = np.polynomial.polynomial.polyval(r, dp)
-        step = np.where(np.abs(dv) > 0, fv / np.where(dv == 0, 1.0, dv), 0.0)
-        r = np.where(np.abs(step) < 1e-3, r - step, r)
-    return np.clip(r, 0.0, 1.0) * length
+def _real_roots_batch(C: FloatArray, lengths: FloatArray) -> tuple[npt.NDArray[np.intp], FloatArray]:
+    """Real (and near-real) roots of every ascending polynomial ``C[i]`` in ``[0, lengths[i]]``.
+
+    Companion-matrix eigenvalues in the scaled variable ``s = tau / length``, batched by effective
+    degree (leading coefficients below ``1e-14`` of the largest are dropped), then three Newton
+    steps.  Returns ``(segment index, tau)`` of every root.
+    """
+    m, d = C.shape
+    S = C * lengths[:, None] ** np.arange(d)[None, :]
+    scale = np.max(np.abs(S), axis=1)
+    big = np.abs(S) > 1e-14 * scale[:, None]
+    eff = np.where(big.any(axis=1), d - 1 - np.argmax(big[:, ::-1], axis=1), 0)
+    segs: list[npt.NDArray[np.intp]] = []
+    vals: list[FloatArray] = []
+    for deg in range(1, d):
+        rows = np.flatnonzero((eff == deg) & (scale > 0))
+        if rows.size == 0:
+            continue
+        P = S[rows, : deg + 1] / S[rows, deg:deg + 1]          # monic
+        comp = np.zeros((rows.size, deg, deg))
+        comp[:, 1:, :-1] = np.eye(deg - 1)
+        comp[:, :, -1] = -P[:, :deg]
+        r = np.linalg.eigvals(comp)                             # (rows, deg)
+        ok = np.abs(r.imag) <= 1e-3 * (1.0 + np.abs(r.real))
+        x = r.real
+        ok &= (x >= -1e-9) & (x <= 1.0 + 1e-9)
+        ii, jj = np.nonzero(ok)
+        if ii.size == 0:
+            continue
+        xs = x[ii, jj]
+        coef = P[ii]
+        dcoef = coef[:, 1:] * np.arange(1, deg + 1)
+        for _ in range(3):
+            fv = _horner(coef, xs)
+            dv = _horner(dcoef, xs)
+            step = np.where(dv != 0, fv / np.where(dv == 0, 1.0, dv), 0.0)
+            xs = np.where(np.abs(step) < 1e-3, xs - step, xs)
+        segs.append(rows[ii])
+        vals.append(np.clip(xs, 0.0, 1.0) * lengths[rows[ii]])
+    if not segs:
+        return np.empty(0, dtype=np.intp), np.empty(0)
+    return np.concatenate(segs), np.concatenate(vals)
 
 
 @dataclass(frozen=True)
@@ -832,6 +844,13 @@ def _as_durations(durations: Any) -> FloatArray:
 
 def _as_segments(name: str, value: Any, m: int, axes: int) -> FloatArray:
     """``(m, axes, d+1)`` zero-padded coefficients from nested lists, with messages naming the entry."""
+    if isinstance(value, np.ndarray) and value.dtype.kind == "f" and value.ndim == (3 if axes == 3 else 2):
+        arr = value if axes == 3 else value[:, None, :]
+        if arr.shape[0] == m and arr.shape[1] == axes and 1 <= arr.shape[2] <= MAX_DEGREE + 1:
+            if not np.all(np.isfinite(arr)):
+                i = int(np.argwhere(~np.isfinite(arr))[0][0])
+                raise InvalidParameterError(f"{name}[{i}] must be finite; got {_preview(arr[i].tolist())}.")
+            return np.array(arr, dtype=np.float64)
     if not isinstance(value, (list, tuple, np.ndarray)) or len(value) != m:
         got = len(value) if isinstance(value, (list, tuple, np.ndarray)) else type(value).__name__
         raise InvalidParameterError(
@@ -880,25 +899,29 @@ def _check_continuity(
     pairs = [(i, i + 1) for i in range(m - 1)] + ([(m - 1, 0)] if periodic else [])
     breaks = np.concatenate([[0.0], np.cumsum(T)])
     names = _POSITION_NAMES if quantity == "position" else _YAW_NAMES + ("yaw jerk",)
+    if not pairs:
+        return
+    left_i = np.array([p[0] for p in pairs])
+    right_i = np.array([p[1] for p in pairs])
     for k in range(orders + 1):
         Dk = _poly_derivative(C, k)
-        for left, right in pairs:
-            lv = _horner(Dk[left], np.full(C.shape[1], T[left]))
-            rv = Dk[right][:, 0]
-            tol = CONTINUITY_RTOL * np.maximum(1.0, np.maximum(np.abs(lv), np.abs(rv)))
-            bad = np.abs(lv - rv) > tol
-            if np.any(bad):
-                a = int(np.argmax(bad))
-                axis = f" {axes[a]}" if axes[a] else ""
-                knot = right if right else m
-                need = "C3 (position, velocity, acceleration and jerk continuous)" if quantity == "position" \
-                    else "C1 (yaw and yaw rate continuous)"
-                raise InvalidParameterError(
-                    f"{key}: the {quantity} is not {need} at knot {knot} (t = {breaks[knot]:g} s, between "
-                    f"segment {left} and segment {right}): the{axis} {names[k]} is {lv[a]:.9g} at the end of "
-                    f"segment {left} and {rv[a]:.9g} at the start of segment {right}. Make the "
-                    f"{names[k]} (derivative order {k}) of the{axis} axis match there."
-                )
+        lv = _horner(Dk[left_i], T[left_i][:, None])          # (pairs, axes)
+        rv = Dk[right_i][:, :, 0]
+        tol = CONTINUITY_RTOL * np.maximum(1.0, np.maximum(np.abs(lv), np.abs(rv)))
+        bad = np.abs(lv - rv) > tol
+        if np.any(bad):
+            p, a = (int(x) for x in np.argwhere(bad)[0])
+            left, right = pairs[p]
+            axis = f" {axes[a]}" if axes[a] else ""
+            knot = right if right else m
+            need = "C3 (position, velocity, acceleration and jerk continuous)" if quantity == "position" \
+                else "C1 (yaw and yaw rate continuous)"
+            raise InvalidParameterError(
+                f"{key}: the {quantity} is not {need} at knot {knot} (t = {breaks[knot]:g} s, between "
+                f"segment {left} and segment {right}): the{axis} {names[k]} is {lv[p, a]:.9g} at the end of "
+                f"segment {left} and {rv[p, a]:.9g} at the start of segment {right}. Make the "
+                f"{names[k]} (derivative order {k}) of the{axis} axis match there."
+            )
 
 
 def _as_waypoints(waypoints: Any, closed: bool) -> FloatArray:

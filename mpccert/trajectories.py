@@ -836,7 +836,7 @@ def _as_durations(durations: Any) -> FloatArray:
     if np.any(bad):
         i = int(np.argmax(bad))
         raise InvalidParameterError(
-            f"durations[{i}] = {T[i]!r}: every segment duration must be finite and > 0 [s]. "
+            f"durations[{i}] = {float(T[i])!r}: every segment duration must be finite and > 0 [s]. "
             f"Give segment {i} a positive duration (or remove it)."
         )
     return T

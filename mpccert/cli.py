@@ -29,7 +29,7 @@ from typing import Any, Callable, Sequence
 
 from .certificate import Check
 from .errors import MpcCertError, SolverError
-from .scenario import BUNDLED, Scenario, load_scenario, paper_scenario
+from .scenario import BUNDLED, Scenario, load_scenario, paper_scenario, reference_note
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_CHECK_FAILED", "EXIT_BAD_INPUT", "EXIT_INTERNAL_ERROR"]
 
@@ -83,6 +83,9 @@ def _cmd_certify(args: argparse.Namespace) -> int:
         print(json.dumps(data, indent=2))
     else:
         print(f"scenario: {scenario.name} ({scenario.source})")
+        note = reference_note(scenario)
+        if note:
+            print(f"reference: {note}")
         print(cert.to_text())
     return EXIT_OK if cert.holds else EXIT_CHECK_FAILED
 

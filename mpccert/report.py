@@ -216,6 +216,7 @@ def build_blocks(
               f"so u_max = ρ* × {cert.cube_halfwidth:.4f} = {cert.u_max:.4g} m/s²."),
         _Figure("polytope.png", "The polytope in its circumscribed sphere with the saturation cube of Theorem 3."),
     ]
+    blocks += _reference_blocks(scenario, margin, out_dir, figures)
     if simulate and cert.rho_star > 0:
         tick("simulation")
         from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
@@ -409,3 +410,43 @@ def write_report(
     md_path.write_text(_md(blocks), encoding="utf-8")
     html_path.write_text(_html(blocks, f"mpccert report: {scenario.name}"), encoding="utf-8")
     return Report(md_path, html_path, tuple(figures), holds)
+
+
+def _reference_blocks(scenario: Any, margin: Any, out_dir: Path, figures: list[Path]) -> list[Block]:
+    """The reference section: the path in 3-D with its waypoints or knots, and where ρ is smallest.
+
+    For a piecewise polynomial reference (kinds ``polynomial``, ``waypoints``, ``samples``) it also
+    says what the reference is (segments, degree, span, what it does after its end, the spline fit).
+    """
+    from ._plot_reference import plot_reference_3d, rho_minimum
+    from .scenario import reference_note
+
+    ref = scenario.reference()
+    plot_reference_3d(ref, margin, out_dir / "reference_3d.png")
+    figures.append(out_dir / "reference_3d.png")
+    j, t_min, rho_min = rho_minimum(margin)
+    T = float(ref.thrust([t_min])[0])
+    side = ("the thrust is close to T_max" if margin.T_max - T < T - margin.delta
+            else "the thrust is close to the lower margin δ")
+    speed = float(np.linalg.norm(ref.velocity([t_min])[0]))
+    acc = float(np.linalg.norm(ref.acceleration([t_min])[0]))
+    where = f"ρ is smallest, {rho_min:.4g} m/s², at t = {t_min:.4g} s (interval k = {j})"
+    knots = getattr(ref, "knots", None)
+    if knots is not None:
+        seg = int(np.clip(np.searchsorted(knots, t_min % ref.end_time if ref.periodic else t_min, side="right") - 1,
+                          0, ref.segments - 1))
+        where += f", in segment {seg} ({knots[seg]:g} to {knots[seg + 1]:g} s)" if t_min <= ref.end_time or ref.periodic \
+            else ", while holding the final point"
+    where += (f": T̄ = {T:.4g} m/s², so {side} (T_max = {margin.T_max:g}, δ = {margin.delta:g}); "
+              f"speed {speed:.3g} m/s, acceleration {acc:.3g} m/s².")
+    note = reference_note(scenario)
+    blocks: list[Block] = [_Heading("The reference")]
+    if note:
+        blocks.append(_Para(f"Reference: {note}."))
+    blocks += [
+        _Para(where + (" ρ(k) are exact interval minima (the roots of dT̄²/dt on each segment, intervals split at "
+                       "the knots)." if getattr(margin, "exact", False) else "")),
+        _Figure("reference_3d.png", "The reference path over the run, coloured by ρ(t), with its waypoints (triangles), "
+                                    "knots (dots) and the point where ρ is smallest (star)."),
+    ]
+    return blocks

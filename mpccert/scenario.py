@@ -29,7 +29,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["Scenario", "load_scenario", "paper_scenario", "parse_scenario", "build_reference", "SCHEMA", "BUNDLED", "REFERENCE_KEYS"]
+__all__ = ["Scenario", "load_scenario", "paper_scenario", "parse_scenario", "build_reference", "reference_note", "SCHEMA", "BUNDLED", "REFERENCE_KEYS"]
 
 _REQUIRED = object()
 
@@ -739,3 +739,35 @@ def _check_reference_covers(values: dict[str, dict[str, Any]], ref: Any, source:
             f"not end at rest). Shorten duration to at most {until - o['horizon'] * o['h']:g} s, or "
             f"{'log a longer flight' if ref.kind == 'samples' else 'end the trajectory at rest'}."
         )
+
+
+def reference_note(scenario: "Scenario") -> str | None:
+    """One line on a non-expression reference: its kind, span, what it does after its end, the fit.
+
+    ``None`` for ``kind = "expressions"`` (their output is unchanged).  Says when the run is longer
+    than the trajectory and the final point is held at rest (or the closed course repeated).
+    """
+    ref = scenario.reference()
+    kind = getattr(ref, "kind", None)
+    if kind is None:
+        return None
+    o = scenario.values["outer_loop"]
+    needed = scenario.values[""]["duration"] + o["horizon"] * o["h"]
+    parts = [f"{kind}, {ref.segments} segment{'s' if ref.segments != 1 else ''} of degree {ref.degree}, "
+             f"t in [0, {ref.end_time:g}] s"]
+    if ref.waypoints is not None:
+        parts.append(f"minimum snap through {len(ref.waypoints)} waypoints")
+    fit = ref.fit
+    if fit is not None:
+        parts.append(
+            f"{fit.samples} samples, spline fit residual {fit.max_residual:.2g} m, every-other-sample check "
+            f"{fit.half_position_difference:.2g} m / {fit.half_acceleration_difference:.2g} m/s^2"
+            + (" (TOO SPARSE)" if fit.sparse else "")
+        )
+    if needed > ref.end_time:
+        if ref.periodic:
+            parts.append(f"the run ({needed:g} s with the horizon) repeats the closed course")
+        else:
+            parts.append(f"the run ({needed:g} s with the horizon) holds the final point at rest after {ref.end_time:g} s")
+    parts.append("thrust margin from exact segment minima")
+    return "; ".join(parts)

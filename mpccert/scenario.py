@@ -706,22 +706,31 @@ def build_reference(ref: dict[str, Any], *, g: float, drag: Any) -> Any:
     from .reference import FlatReference
     from .trajectories import PolynomialReference, read_samples
 
+    from .errors import InvalidParameterError
+
     kind = ref["kind"]
     yaw = ref.get("yaw")
     if kind == "expressions":
         return FlatReference(ref["position"], "0" if yaw is None else yaw, g=g, drag=drag)
-    if kind == "polynomial":
-        return PolynomialReference.from_segments(
-            ref["durations"], ref["coefficients"], ref["yaw_coefficients"], yaw=yaw, g=g, drag=drag,
-            periodic=ref["closed"],
-        )
-    if kind == "waypoints":
-        return PolynomialReference.from_waypoints(
-            ref["waypoints"], ref["durations"], yaw=yaw, yaw_waypoints=ref["yaw_waypoints"],
-            closed=ref["closed"], g=g, drag=drag,
-        )
-    t, p, psi = read_samples(ref["file"])
-    return PolynomialReference.from_samples(t, p, psi, degree=ref["degree"], g=g, drag=drag)
+    try:
+        if kind == "polynomial":
+            return PolynomialReference.from_segments(
+                ref["durations"], ref["coefficients"], ref["yaw_coefficients"], yaw=yaw, g=g, drag=drag,
+                periodic=ref["closed"],
+            )
+        if kind == "waypoints":
+            return PolynomialReference.from_waypoints(
+                ref["waypoints"], ref["durations"], yaw=yaw, yaw_waypoints=ref["yaw_waypoints"],
+                closed=ref["closed"], g=g, drag=drag,
+            )
+    except InvalidParameterError as exc:   # the messages start with the key: "reference." + message
+        raise ScenarioError(str(exc)) from exc
+    try:
+        t, p, psi = read_samples(ref["file"])
+        return PolynomialReference.from_samples(t, p, psi, degree=ref["degree"], g=g, drag=drag)
+    except InvalidParameterError as exc:
+        key = "degree" if str(exc).startswith("degree") else "file"
+        raise ScenarioError(f"{key}: {exc}") from exc
 
 
 def _check_reference_covers(values: dict[str, dict[str, Any]], ref: Any, source: str) -> None:

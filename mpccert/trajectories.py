@@ -169,7 +169,7 @@ class PolynomialReference(FlatOutputReference):
         P = _as_segments("coefficients", coefficients, m, 3)
         if yaw_coefficients is not None and yaw is not None:
             raise InvalidParameterError(
-                "give the heading either as yaw_coefficients (per segment) or as a yaw expression, not both."
+                "yaw_coefficients and yaw: give the heading either as yaw_coefficients (per segment) or as a yaw expression, not both."
             )
         psi = None if yaw_coefficients is None else _as_segments("yaw_coefficients", yaw_coefficients, m, 1)[:, 0, :]
         yaw_ref = None
@@ -275,7 +275,7 @@ class PolynomialReference(FlatOutputReference):
         if yaw_waypoints is not None:
             if yaw is not None:
                 raise InvalidParameterError(
-                    "give the heading either as yaw_waypoints or as a yaw expression, not both."
+                    "yaw_waypoints and yaw: give the heading either as yaw_waypoints or as a yaw expression, not both."
                 )
             yw = np.array(yaw_waypoints, dtype=np.float64)
             if yw.shape != (W.shape[0],) or not np.all(np.isfinite(yw)):

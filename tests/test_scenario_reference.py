@@ -1,0 +1,203 @@
+"""The [reference] section of scenario files: kinds, their keys, sample files, and the examples."""
+
+from __future__ import annotations
+
+import copy
+import runpy
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpccert import ScenarioError, load_scenario
+from mpccert.cli import main
+from mpccert.scenario import bundled_text, parse_scenario, reference_note
+from mpccert.trajectories import PolynomialReference
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+REST = [0, 0, 0, 0, 6.5625, -7.875, 3.28125, -0.46875]
+ISSUE_POLY = {
+    "kind": "polynomial",
+    "durations": [2.0, 1.5],
+    "coefficients": [[REST, [0], [-5]], [[3], [0], [-5]]],
+    "yaw_coefficients": [[0], [0]],
+}
+
+
+def _short(reference: dict, duration: float = 2.0) -> dict:
+    d = tomllib.loads(bundled_text("paper"))
+    d["duration"] = duration
+    d["reference"] = copy.deepcopy(reference)
+    return d
+
+
+def test_polynomial_kind_end_to_end_equals_the_library_object():
+    s = parse_scenario(_short(ISSUE_POLY, duration=5.0))
+    ref = s.reference()
+    lib = PolynomialReference.from_segments(
+        ISSUE_POLY["durations"], ISSUE_POLY["coefficients"], ISSUE_POLY["yaw_coefficients"], drag=(0.26, 0.28, 0.42)
+    )
+    t = np.linspace(0, 6, 61)
+    assert np.array_equal(ref.position(t), lib.position(t))
+    cert = s.certify()
+    assert cert.holds and s.margin().exact
+    note = reference_note(s)
+    assert "holds the final point at rest after 3.5 s" in note and "polynomial, 2 segments of degree 7" in note
+    assert s["reference.kind"] == "polynomial"
+    # to_dict / updated round trip
+    s2 = s.updated({"outer_loop.gamma": 0.12})
+    assert np.array_equal(s2.reference().position(t), ref.position(t))
+
+
+def test_expressions_stay_the_default_kind(paper):
+    assert paper["reference.kind"] == "expressions"
+    assert reference_note(paper) is None
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (lambda r: r.update(kind="spline"), r"reference\.kind must be one of 'expressions', 'polynomial'"),
+        (lambda r: r.update(position=["t", "0", "0"]), r"reference\.position not used by reference\.kind = 'polynomial'"),
+        (lambda r: r.update(waypoints=[[0, 0, 0], [1, 0, 0]]), r"reference\.waypoints not used by"),
+        (lambda r: r.pop("coefficients"), r"missing required key reference\.coefficients for reference\.kind = 'polynomial'"),
+        (lambda r: r.update(durations=[2.0, 0.0]), r"reference\.durations\[1\] = 0.0: every segment duration must be finite and > 0"),
+        (lambda r: r.update(durations=[2.0]), r"coefficients must have one entry per segment \(1, as many as durations\); got 2"),
+        (lambda r: r["coefficients"][1].__setitem__(0, [3.2]), r"not C3 .* at knot 1 \(t = 2 s, between segment 0 and segment 1\): the x position"),
+        (lambda r: r.update(closed="yes"), r"reference\.closed must be true or false"),
+        (lambda r: r.update(coefficients="x"), r"reference\.coefficients must be a list"),
+        (lambda r: r.update(yaw="t", yaw_coefficients=[[0], [0]]), r"either as yaw_coefficients .* or as a yaw expression, not both"),
+    ],
+)
+def test_polynomial_section_bad_input(change, match):
+    r = copy.deepcopy(ISSUE_POLY)
+    change(r)
+    with pytest.raises(ScenarioError, match=match):
+        parse_scenario(_short(r))
+
+
+def test_a_polynomial_that_does_not_end_at_rest_must_cover_the_run():
+    r = {"kind": "polynomial", "durations": [2.0], "coefficients": [[[0, 0.5], [0], [-5]]]}
+    with pytest.raises(ScenarioError, match=r"needs the reference until duration \+ outer_loop\.horizon \* outer_loop\.h = 3 s, "
+                                          r"but the polynomial reference ends at 2 s .* Shorten duration to at most 1 s"):
+        parse_scenario(_short(r))
+    parse_scenario(_short(r, duration=1.0))
+
+
+@pytest.mark.parametrize(
+    "ref, match",
+    [
+        ({"kind": "waypoints", "waypoints": [[0, 0, -5], [1, 0]], "durations": [1.0]}, r"waypoints\[1\] must be a 3-vector"),
+        ({"kind": "waypoints", "waypoints": [[0, 0, -5], [1, 0, -5]], "durations": [1.0, 2.0]}, r"durations must have 1 entries"),
+        ({"kind": "waypoints", "waypoints": [[0, 0, -5], [1, 0, -5]]}, r"missing required key reference\.durations"),
+        ({"kind": "waypoints", "waypoints": [[0, 0, -5], [1, 0, -5]], "durations": [1.0], "yaw_waypoints": [0.0]},
+         r"yaw_waypoints must be 2 finite headings"),
+    ],
+)
+def test_waypoint_section_bad_input(ref, match):
+    with pytest.raises(ScenarioError, match=match):
+        parse_scenario(_short(ref))
+
+
+def test_closed_course_repeats(tmp_path):
+    r = {"kind": "waypoints", "waypoints": [[0, 0, -5], [2, 0, -5], [2, 2, -5], [0, 2, -5]], "durations": [1.5] * 4,
+         "closed": True, "yaw_waypoints": [0.0, 0.5, 1.0, 0.5]}
+    s = parse_scenario(_short(r, duration=10.0))
+    ref = s.reference()
+    assert ref.periodic and "repeats the closed course" in reference_note(s)
+    assert np.allclose(ref.position([0.3, 6.3]), ref.position([6.3, 12.3]), atol=1e-9)
+
+
+def _write_log(path: Path, t: np.ndarray, extra: str = "") -> None:
+    rows = [f"{ti:.6f},{np.cos(ti):.9f},{np.sin(ti):.9f},-5" for ti in t]
+    path.write_text("t,x,y,z\n" + "\n".join(rows) + "\n" + extra)
+
+
+def test_samples_path_is_relative_to_the_scenario_file(tmp_path, monkeypatch):
+    sub = tmp_path / "logs"
+    sub.mkdir()
+    _write_log(sub / "log.csv", np.arange(0, 4.0001, 0.02))
+    toml = bundled_text("paper").replace("duration = 25.0", "duration = 2.0")
+    a = toml.index("[reference]")
+    b = toml.index("[outer_loop]")
+    toml = toml[:a] + '[reference]\nkind = "samples"\nfile = "log.csv"\n\n' + toml[b:]
+    (sub / "s.toml").write_text(toml)
+    monkeypatch.chdir(tmp_path)            # not the scenario's directory
+    s = load_scenario(sub / "s.toml")
+    assert Path(s["reference.file"]) == (sub / "log.csv").resolve()
+    assert s.reference().kind == "samples" and s.reference().fit.samples == 201
+    assert "201 samples" in reference_note(s)
+    # the stored path is absolute: a modified copy still finds the file
+    assert s.updated({"outer_loop.gamma": 0.12}).reference().fit.samples == 201
+    (sub / "s2.toml").write_text(toml.replace('"log.csv"', '"missing.csv"'))
+    with pytest.raises(ScenarioError, match=r"reference\.file: the sample file .*missing\.csv' does not exist"):
+        load_scenario(sub / "s2.toml")
+    (sub / "s3.toml").write_text(toml.replace('"log.csv"', '"."'))
+    with pytest.raises(ScenarioError, match=r"is not a regular file"):
+        load_scenario(sub / "s3.toml")
+    (sub / "s4.toml").write_text(toml.replace("duration = 2.0", "duration = 3.5"))
+    with pytest.raises(ScenarioError, match=r"the samples reference ends at 4 s .* log a longer flight"):
+        load_scenario(sub / "s4.toml")
+    _write_log(sub / "log.csv", np.arange(0, 4.0001, 0.02), extra="4.02,nan,0,-5\n")
+    with pytest.raises(ScenarioError, match=r"log\.csv, line 203: NaN or infinite value"):
+        load_scenario(sub / "s.toml")
+    _write_log(sub / "log.csv", np.arange(0, 0.2, 0.02))
+    with pytest.raises(ScenarioError, match=r"10 samples are too few for a spline of degree 5"):
+        load_scenario(sub / "s.toml")
+
+
+# ------------------------------------------------------------------ the examples
+def test_racetrack_example_certifies_and_says_where_rho_is_smallest(capsys):
+    code = main(["certify", str(EXAMPLES / "racetrack.toml")])
+    out = capsys.readouterr().out
+    assert code == 0 and "All checks hold." in out
+    assert "reference: waypoints, 6 segments of degree 7" in out and "holds the final point at rest after 9.54 s" in out
+    s = load_scenario(EXAMPLES / "racetrack.toml")
+    m = s.margin()
+    j = int(np.argmin(m.rho_k))
+    # smallest rho on the upper thrust branch, in segment 4 (gate 5 to gate 6)
+    assert m.T_max - s.reference().thrust([m.argmin_times[j]])[0] == pytest.approx(m.rho_k[j])
+    assert 6.66 < m.argmin_times[j] < 8.1
+
+
+def test_racetrack_report_section(tmp_path):
+    from mpccert.report import build_blocks
+
+    blocks, figures, holds = build_blocks(load_scenario(EXAMPLES / "racetrack.toml"), tmp_path, simulate=False)
+    assert holds
+    assert (tmp_path / "reference_3d.png").stat().st_size > 10_000
+    text = "\n".join(getattr(b, "text", "") for b in blocks)
+    assert "ρ is smallest" in text and "in segment 4 (6.66 to 8.1 s)" in text and "close to T_max" in text
+
+
+def test_flight_log_example_matches_its_known_trajectory(tmp_path):
+    gen = runpy.run_path(str(EXAMPLES / "make_flight_log.py"))
+    out = gen["main"](tmp_path / "log.csv")
+    assert out.read_bytes() == (EXAMPLES / "flight_log.csv").read_bytes()   # the shipped log is regenerable
+    s = load_scenario(EXAMPLES / "flight_log.toml")
+    assert s.reference().fit.samples == 601 and not s.reference().fit.sparse
+    d = tomllib.loads((EXAMPLES / "flight_log.toml").read_text())
+    d["reference"] = {"position": gen["POSITION"], "yaw": gen["YAW"]}
+    exact = parse_scenario(d)
+    t = np.linspace(0, 11, 1101)
+    assert np.max(np.abs(s.reference().thrust(t) - exact.reference().thrust(t))) < 1e-3
+    c, ce = s.certify(), exact.certify()
+    assert c.holds and ce.holds
+    assert c.rho_star == pytest.approx(ce.rho_star, rel=1e-3)
+
+
+def test_rigorous_refuses_or_proves_polynomial_kinds():
+    s = parse_scenario(_short(ISSUE_POLY, duration=1.0))
+    cert = s.certify(rigorous=True)
+    float_cert = s.certify()
+    assert cert.rigorous
+    enc = s.margin().enclosure()
+    assert np.all(enc.lower <= s.margin().rho_k + 1e-12) and np.all(s.margin().rho_k <= enc.upper + 1e-12)
+    assert cert.holds == float_cert.holds

@@ -48,7 +48,7 @@ def plot_reference_3d(reference: Any, margin: Any, path: str | Path, *, dpi: int
 
     t_end = (margin.steps + margin.horizon) * margin.h
     end = float(getattr(reference, "end_time", t_end))
-    t = np.linspace(0.0, min(t_end, end) if np.isfinite(end) else t_end, 1500)
+    t = np.linspace(0.0, min(t_end, end) if np.isfinite(end) else t_end, 400)
     p = reference.position(t)
     rho = margin.rho(t)
     xyz = np.column_stack([p[:, 0], p[:, 1], -p[:, 2]])

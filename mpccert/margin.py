@@ -411,9 +411,12 @@ class ThrustMargin:
         cache = self._enclosures
         if key not in cache:
             from ._enclosure import enclose_interval_minima
+            from ._enclosure_pieces import enclose_piecewise_minima
 
             _, lo_t, _, hi_t = self._extrema
-            lower, upper, conv, evals, secs = enclose_interval_minima(
+            # a piecewise polynomial reference: its segments in Arb, intervals split at the knots
+            enclose = enclose_piecewise_minima if self.exact else enclose_interval_minima
+            lower, upper, conv, evals, secs = enclose(
                 self._reference, T_max=self._T_max, delta=self._delta, h=self._h,
                 n=self._steps + self._horizon, starts=(lo_t, hi_t), rtol=key,
             )

@@ -760,6 +760,10 @@ def minimum_snap(waypoints: npt.ArrayLike, durations: Sequence[float], *, closed
     if m < 1:
         raise InvalidParameterError("at least two waypoints are needed (one segment).")
     D = 8
+    T_real = T
+    # time in units of the geometric mean duration: the optimum in s = tau / T_i does not change
+    # (minimum snap is invariant under a time scaling), the KKT matrix is far better conditioned
+    T = T / math.exp(float(np.mean(np.log(T))))
     # cost of one segment in s: int_0^1 (d^4/ds^4)^2 ds, times T^-7
     Qs = np.zeros((D, D))
     for j in range(4, D):
@@ -808,12 +812,35 @@ def minimum_snap(waypoints: npt.ArrayLike, durations: Sequence[float], *, closed
     R[nv:] = B
     import scipy.linalg
 
-    try:
-        sol = scipy.linalg.solve(K, R, assume_a="sym")
-    except (scipy.linalg.LinAlgError, ValueError) as exc:  # pragma: no cover - nonsingular by construction
-        raise InvalidParameterError(f"the minimum-snap KKT system is singular: {exc}") from exc
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)   # judged by the residual below
+        # symmetric Ruiz equilibration: segment costs scale as T^-7, so durations that differ by
+        # a factor 10 give entries 10^7 apart
+        d = np.ones(K.shape[0])
+        for _ in range(8):
+            Ks = K * d[:, None] * d[None, :]
+            norms = np.sqrt(np.max(np.abs(Ks), axis=1))
+            d = d / np.where(norms > 0, norms, 1.0)
+        try:
+            sol = d[:, None] * scipy.linalg.solve(K * d[:, None] * d[None, :], R * d[:, None])
+        except (scipy.linalg.LinAlgError, ValueError) as exc:  # pragma: no cover - nonsingular by construction
+            raise InvalidParameterError(f"the minimum-snap KKT system is singular: {exc}") from exc
+    # judged in the equilibrated system (stationarity) and on the constraints themselves (waypoints
+    # passed, C3 continuity, rest)
+    Ks, Rs = K * d[:, None] * d[None, :], R * d[:, None]
+    y = sol / d[:, None]
+    resid = max(
+        float(np.max(np.abs(Ks @ y - Rs))) / max(1.0, float(np.max(np.abs(Rs)))),
+        float(np.max(np.abs(A @ sol[:nv] - B))) / max(1.0, float(np.max(np.abs(B)))),
+    )
+    if not resid < 1e-8:
+        raise InvalidParameterError(
+            f"durations: the minimum-snap system cannot be solved accurately (relative residual {resid:.2g}); "
+            f"the segment durations are too disparate ({float(np.min(T_real)):g} to {float(np.max(T_real)):g} s). "
+            f"Split long segments or merge short ones."
+        )
     c = sol[:nv].reshape(m, D, W.shape[1])            # scaled coefficients (in s)
-    scale = T[:, None] ** -np.arange(D)[None, :]       # c_tau_j = c_s_j / T^j
+    scale = T_real[:, None] ** -np.arange(D)[None, :]  # c_tau_j = c_s_j / T^j
     return np.transpose(c * scale[:, :, None], (0, 2, 1))
 
 

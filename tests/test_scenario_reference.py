@@ -168,13 +168,15 @@ def test_racetrack_example_certifies_and_says_where_rho_is_smallest(capsys):
 
 
 def test_racetrack_report_section(tmp_path):
-    from mpccert.report import build_blocks
+    from mpccert.report import _reference_blocks
 
-    blocks, figures, holds = build_blocks(load_scenario(EXAMPLES / "racetrack.toml"), tmp_path, simulate=False)
-    assert holds
-    assert (tmp_path / "reference_3d.png").stat().st_size > 10_000
+    s = load_scenario(EXAMPLES / "racetrack.toml")
+    figures: list = []
+    blocks = _reference_blocks(s, s.margin(), tmp_path, figures)
+    assert figures == [tmp_path / "reference_3d.png"] and figures[0].stat().st_size > 10_000
     text = "\n".join(getattr(b, "text", "") for b in blocks)
     assert "ρ is smallest" in text and "in segment 4 (6.66 to 8.1 s)" in text and "close to T_max" in text
+    assert "holds the final point at rest after 9.54 s" in text and "exact interval minima" in text
 
 
 def test_flight_log_example_matches_its_known_trajectory(tmp_path):
@@ -193,11 +195,29 @@ def test_flight_log_example_matches_its_known_trajectory(tmp_path):
     assert c.rho_star == pytest.approx(ce.rho_star, rel=1e-3)
 
 
-def test_rigorous_refuses_or_proves_polynomial_kinds():
+def test_rigorous_certificate_proves_polynomial_kinds():
     s = parse_scenario(_short(ISSUE_POLY, duration=1.0))
     cert = s.certify(rigorous=True)
-    float_cert = s.certify()
-    assert cert.rigorous
-    enc = s.margin().enclosure()
-    assert np.all(enc.lower <= s.margin().rho_k + 1e-12) and np.all(s.margin().rho_k <= enc.upper + 1e-12)
-    assert cert.holds == float_cert.holds
+    assert cert.rigorous and cert.holds == s.certify().holds
+    m = s.margin()
+    enc = m.enclosure()
+    assert enc.all_converged
+    # the float exact minima lie in the proved enclosure (up to float round-off of the evaluation)
+    assert np.all(enc.lower <= m.rho_k + 1e-9) and np.all(m.rho_k <= enc.upper + 1e-9)
+    assert np.max(enc.upper - enc.lower) < 1e-8
+
+
+def test_enclosure_of_pieces_brackets_dense_samples_and_catches_a_dip():
+    """A dip between samples of a polynomial is in the proved bounds; the lower bound is below every sample."""
+    from mpccert.margin import ThrustMargin
+
+    # a short vertical hop: the thrust swings around g between samples
+    ref = PolynomialReference.from_waypoints([[0, 0, -5], [0, 0, -5.15], [0, 0, -5]], [0.4, 0.4], drag=(0.26, 0.28, 0.42))
+    m = ThrustMargin(ref, 30.0, 1.0, 0.05, duration=1.0, horizon=2)
+    enc = m.enclosure()
+    t = np.linspace(0.0, 1.1, 22001)
+    rho = m.rho(t)
+    j = np.minimum((t / 0.05).astype(int), m.rho_k.size - 1)
+    for k in range(m.rho_k.size):
+        assert enc.lower[k] <= rho[j == k].min() + 1e-12
+    assert np.all(enc.lower <= m.rho_k + 1e-9) and np.all(m.rho_k <= enc.upper + 1e-9)

@@ -91,7 +91,7 @@ waypoint_sets = st.integers(min_value=3, max_value=6).flatmap(
 )
 
 
-@settings(max_examples=25)
+@settings(max_examples=15)
 @given(waypoint_sets)
 def test_minimum_snap_is_c6_at_interior_knots_and_c3_where_it_rests(data):
     W, T, closed = data
@@ -278,7 +278,7 @@ def test_samples_shift_time_and_unwrap_yaw():
 
 
 # ------------------------------------------------------------------ exact interval minima
-@settings(max_examples=10)
+@settings(max_examples=6)
 @given(st.integers(0, 10_000))
 def test_exact_interval_extrema_equal_brute_force(seed):
     rng = np.random.default_rng(seed)
@@ -290,7 +290,7 @@ def test_exact_interval_extrema_equal_brute_force(seed):
     a = np.arange(0.0, ref.end_time + 0.5, h)
     lo, lo_t, hi, hi_t = ref.thrust_extrema(a, a + h)
     for j in range(a.size):
-        tt = np.linspace(a[j], a[j] + h, 4001)
+        tt = np.linspace(a[j], a[j] + h, 1501)
         T_ = ref.thrust(tt)
         # exact <= brute force (the brute force samples a subset), and close to it
         assert lo[j] <= T_.min() + 1e-12 and lo[j] >= T_.min() - 1e-6

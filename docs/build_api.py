@@ -13,7 +13,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 MODULES = [
-    "mpccert.model", "mpccert.layout", "mpccert.expressions", "mpccert.reference", "mpccert.margin",
+    "mpccert.model", "mpccert.layout", "mpccert.expressions", "mpccert.reference", "mpccert.trajectories", "mpccert.margin",
     "mpccert.polytope", "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.rigorous",
     "mpccert.mpc", "mpccert.simulate", "mpccert.study", "mpccert.scenario", "mpccert.report", "mpccert.plots",
     "mpccert.errors", "mpccert.citations",

@@ -42,6 +42,7 @@ from .cascade import CascadeResult, simulate_cascade
 from .mpc import CONTROLLERS, MPCStep, TrackingMPC, controller_certificate
 from .quadrotor import QuadrotorParameters
 from .reference import FlatReference
+from .trajectories import PolynomialReference, minimum_snap
 from .report import write_report
 from .rigorous import RigorousProof
 from .scenario import Scenario, load_scenario, paper_scenario
@@ -107,6 +108,8 @@ __all__ = [
     "per_axis_to_block",
     "Polytope",
     "polytope_by_name",
+    "PolynomialReference",
+    "minimum_snap",
     "QuadrotorParameters",
     "rho_star",
     "RhoEnclosure",

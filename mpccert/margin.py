@@ -209,7 +209,13 @@ class ThrustMargin:
     brackets its two sub-intervals.  A flat :math:`\rho` (hover) brackets
     nothing and costs no refinement.
 
-    :attr:`rho_k` is a floating-point *estimate*: a dip of :math:`\rho`
+    For a piecewise polynomial reference (one with ``thrust_extrema(a, b)``,
+    :class:`~mpccert.trajectories.PolynomialReference`) nothing is sampled: the extrema of
+    :math:`\bar T` on every interval come from the interval ends, the knots inside it and the real
+    roots of :math:`d\bar T^2/dt` on each segment (:attr:`exact` is True), and :meth:`enclosure`
+    proves them segment by segment.
+
+    Otherwise :attr:`rho_k` is a floating-point *estimate*: a dip of :math:`\rho`
     narrower than the sample spacing ``h / (samples_per_interval - 1)`` can
     still be missed (raise ``samples_per_interval`` for such references).
     :meth:`enclosure` cannot miss it: it proves, in ball arithmetic, a lower

@@ -59,7 +59,7 @@ SCHEMA: dict[str, dict[str, _Key]] = {
     "reference": {
         "kind": _Key("string", "expressions", "'expressions', 'polynomial', 'waypoints' or 'samples' (see REFERENCE_KEYS)"),
         "position": _Key("strings3", None, "kind 'expressions' (required): p_bar(t), three expressions in t [m], NED"),
-        "yaw": _Key("string", None, "heading psi_bar(t) [rad], an expression in t; default '0' (not with yaw_coefficients / yaw_waypoints)"),
+        "yaw": _Key("string", "0", "heading psi_bar(t) [rad], an expression in t (kinds 'expressions', 'polynomial', 'waypoints'; not with yaw_coefficients / yaw_waypoints)"),
         "durations": _Key("data", None, "kinds 'polynomial', 'waypoints' (required): segment durations [s], each > 0"),
         "coefficients": _Key("data", None, "kind 'polynomial' (required): per segment the x, y, z coefficient lists, ascending powers of tau = t - t_start"),
         "yaw_coefficients": _Key("data", None, "kind 'polynomial': per segment one yaw coefficient list [rad]"),
@@ -709,9 +709,12 @@ def build_reference(ref: dict[str, Any], *, g: float, drag: Any) -> Any:
     from .errors import InvalidParameterError
 
     kind = ref["kind"]
-    yaw = ref.get("yaw")
+    yaw = ref["yaw"]
     if kind == "expressions":
-        return FlatReference(ref["position"], "0" if yaw is None else yaw, g=g, drag=drag)
+        return FlatReference(ref["position"], yaw, g=g, drag=drag)
+    # the default heading "0" of a piecewise kind is the zero polynomial (no expression to compile);
+    # with yaw_coefficients / yaw_waypoints a yaw expression other than the default is a conflict
+    yaw = None if yaw == SCHEMA["reference"]["yaw"].default else yaw
     try:
         if kind == "polynomial":
             return PolynomialReference.from_segments(

@@ -260,7 +260,7 @@ class PolynomialReference(FlatOutputReference):
         durations : sequence of float
             Segment durations [s]: ``n - 1`` of them, or ``n`` when ``closed``.
         yaw : str, optional
-            The heading as an expression in ``t``; default ``"0"`` unless ``yaw_waypoints``.
+            The heading as an expression in ``t``; default: heading 0 (unless ``yaw_waypoints``).
         yaw_waypoints : sequence of float, optional
             Headings [rad] at the waypoints, joined by a minimum-snap heading (same durations).
         closed : bool, default False
@@ -284,8 +284,6 @@ class PolynomialReference(FlatOutputReference):
                     f"{_preview(yaw_waypoints)}."
                 )
             yaw_coeffs = minimum_snap(yw[:, None], durations, closed=closed)[:, 0, :]
-        elif yaw is None:
-            yaw = "0"
         return cls(
             durations, coeffs, yaw_coeffs, yaw=yaw if yaw_coeffs is None else None, g=g, drag=drag,
             periodic=closed, kind="waypoints", waypoints=W,

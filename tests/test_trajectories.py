@@ -289,12 +289,19 @@ def test_exact_interval_extrema_equal_brute_force(seed):
     h = float(rng.uniform(0.05, 0.4))
     a = np.arange(0.0, ref.end_time + 0.5, h)
     lo, lo_t, hi, hi_t = ref.thrust_extrema(a, a + h)
+    def brute(lo_, hi_, sign):
+        """Dense samples, then a second dense pass around the best sample."""
+        tt = np.linspace(lo_, hi_, 801)
+        v = sign * ref.thrust(tt)
+        i = int(np.argmin(v))
+        fine = np.linspace(tt[max(i - 1, 0)], tt[min(i + 1, tt.size - 1)], 801)
+        return sign * min(float(v[i]), float(np.min(sign * ref.thrust(fine))))
+
     for j in range(a.size):
-        tt = np.linspace(a[j], a[j] + h, 1501)
-        T_ = ref.thrust(tt)
-        # exact <= brute force (the brute force samples a subset), and close to it
-        assert lo[j] <= T_.min() + 1e-12 and lo[j] >= T_.min() - 1e-6
-        assert hi[j] >= T_.max() - 1e-12 and hi[j] <= T_.max() + 1e-6
+        b_lo, b_hi = brute(a[j], a[j] + h, 1.0), brute(a[j], a[j] + h, -1.0)
+        # exact <= brute force (which samples a subset) and equal to it up to the sampling error
+        assert lo[j] <= b_lo + 1e-12 and lo[j] == pytest.approx(b_lo, rel=1e-9, abs=1e-9)
+        assert hi[j] >= b_hi - 1e-12 and hi[j] == pytest.approx(b_hi, rel=1e-9, abs=1e-9)
         assert a[j] <= lo_t[j] <= a[j] + h and ref.thrust([lo_t[j]])[0] == pytest.approx(lo[j], abs=1e-12)
 
 

@@ -221,3 +221,21 @@ def test_enclosure_of_pieces_brackets_dense_samples_and_catches_a_dip():
     for k in range(m.rho_k.size):
         assert enc.lower[k] <= rho[j == k].min() + 1e-12
     assert np.all(enc.lower <= m.rho_k + 1e-9) and np.all(m.rho_k <= enc.upper + 1e-9)
+
+
+@pytest.mark.parametrize(
+    "edit, fragment",
+    [
+        (lambda t: t.replace('file = "flight_log.csv"', 'file = "no-such-log.csv"'), "reference.file: the sample file"),
+        (lambda t: t.replace("duration = 10.0", "duration = 12.0"), "the samples reference ends at 12 s"),
+        (lambda t: t.replace("degree = 5", "degree = 4"), "reference.degree: degree must be an integer from 5 to 9"),
+    ],
+)
+def test_cli_bad_reference_exits_2_with_one_line(capsys, tmp_path, edit, fragment):
+    f = tmp_path / "log.toml"
+    f.write_text(edit((EXAMPLES / "flight_log.toml").read_text()))
+    (tmp_path / "flight_log.csv").write_bytes((EXAMPLES / "flight_log.csv").read_bytes())
+    code = main(["certify", str(f)])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.out == ""
+    assert fragment in captured.err and len(captured.err.strip().splitlines()) == 1

@@ -41,7 +41,6 @@ def plot_reference_3d(reference: Any, margin: Any, path: str | Path, *, dpi: int
     -------
     Path
     """
-    from matplotlib.collections import LineCollection  # noqa: F401 - imported for the 3-D toolkit
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
     from .plots import figure

@@ -58,7 +58,7 @@ from ._reference_core import (  # noqa: F401 - re-exported: the attitude geometr
     heading_attitude_jet,
 )
 from ._validation import as_drag, as_scalar
-from .errors import DimensionError, ExpressionError, InvalidParameterError
+from .errors import DimensionError, ExpressionError
 from .expressions import TIME, check_expression, derivatives, parse_expression
 
 __all__ = ["FlatReference", "FlatOutputReference", "AttitudeJet", "ReferenceTrajectory", "heading_attitude_jet"]

@@ -268,7 +268,6 @@ class ThrustMargin:
             lo_T, lo_t, hi_T, hi_t = _exact_thrust_extrema(exact, n, self._h)
         else:
             lo_T, lo_t, hi_T, hi_t = self._thrust_extrema(n, S, xtol * self._h)
-        self._exact = callable(exact)
         lower = lo_T - self._delta          # branch T_bar - delta, at the smallest T_bar
         upper = self._T_max - hi_T          # branch T_max - T_bar, at the largest T_bar
         use_upper = upper < lower
@@ -328,7 +327,7 @@ class ThrustMargin:
         :math:`d\bar T^2/dt` on each segment, the intervals split at the knots: no sampling, so no dip
         is missed (up to floating-point round-off; it is still not a proof, see :meth:`enclosure`).
         """
-        return bool(getattr(self, "_exact", False))
+        return callable(getattr(self._reference, "thrust_extrema", None))
 
     @property
     def argmin_times(self) -> FloatArray:

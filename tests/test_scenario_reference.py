@@ -205,6 +205,8 @@ def test_rigorous_certificate_proves_polynomial_kinds():
     # the float exact minima lie in the proved enclosure (up to float round-off of the evaluation)
     assert np.all(enc.lower <= m.rho_k + 1e-9) and np.all(m.rho_k <= enc.upper + 1e-9)
     assert np.max(enc.upper - enc.lower) < 1e-8
+    ti = m.to_time_invariant()
+    assert ti.exact and float(ti.enclosure().lower[0]) == enc.min_lower
 
 
 def test_enclosure_of_pieces_brackets_dense_samples_and_catches_a_dip():

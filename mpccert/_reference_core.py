@@ -391,7 +391,10 @@ class FlatOutputReference:
         InvalidParameterError
             ``order`` is not an integer in ``0..4``.
         ExpressionError
-            The derivative is not finite (or not real) at some time.
+            The derivative is not finite (or not real) at some time (expression reference).
+        InvalidParameterError
+            A time outside the span of a piecewise reference that cannot be held (see
+            :class:`~mpccert.trajectories.PolynomialReference`).
         """
         k = self._check_order(order, _MAX_POSITION_ORDER, "order")
         return self._derivative(k, _as_times(t))
@@ -555,7 +558,8 @@ class FlatOutputReference:
         ------
         ExpressionError
             ``T̄ <= 1e-9 g`` at some time (free fall: ``z_B`` undefined), or
-            an expression is not finite.
+            an expression is not finite; a piecewise reference raises
+            :class:`~mpccert.errors.InvalidParameterError` (its ``_error``) instead.
         """
         return self._z_body(_as_times(t))
 
@@ -581,7 +585,8 @@ class FlatOutputReference:
         ExpressionError
             Free fall (``T̄ <= 1e-9 g``), the heading singularity
             ``‖y_c × z̄_B‖ < 1e-9`` (``z̄_B`` horizontal along ``±y_c``), or
-            an expression is not finite.
+            an expression is not finite; a piecewise reference raises
+            :class:`~mpccert.errors.InvalidParameterError` (its ``_error``) instead.
         """
         times = _as_times(t)
         z = self._z_body(times)

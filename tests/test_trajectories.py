@@ -331,3 +331,11 @@ def test_sampled_paper_circle_reproduces_thrust_and_certificate(paper, paper_cer
     assert cert.rho_star == pytest.approx(base.rho_star, rel=1e-3)
     assert cert.hgamma.margin == pytest.approx(base.hgamma.margin, rel=1e-3)
     assert cert.holds == base.holds
+
+
+def test_free_fall_of_a_polynomial_reference_is_reported_where_it_happens():
+    ref = PolynomialReference.from_segments([1.0], [[[0], [0], [0, 0, 9.81 / 2]]], drag=DRAG)   # a = g at rest
+    assert ref.thrust([0.0])[0] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(InvalidParameterError, match=r"free fall at t = 0\.0"):
+        ref.attitude_jet([0.5, 0.0])
+    ref.attitude_jet([0.5])              # moving down with drag: thrust D v > 0 there

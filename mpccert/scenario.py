@@ -467,7 +467,9 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<memory>", base_dir: 
             )
         out: dict[str, Any] = {}
         for key, spec in keys.items():
-            if key in given:
+            if key in given and given[key] is None and spec.default is None:
+                out[key] = None    # an unset optional key, as Scenario.values holds it
+            elif key in given:
                 out[key] = _convert(f"{source}: {_where(section, key)}", spec.kind, given[key])
             elif spec.default is _REQUIRED:
                 raise ScenarioError(f"{source}: missing required key {_where(section, key)} ({spec.doc}).")

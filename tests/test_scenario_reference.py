@@ -51,7 +51,11 @@ def test_polynomial_kind_end_to_end_equals_the_library_object():
     note = reference_note(s)
     assert "holds the final point at rest after 3.5 s" in note and "polynomial, 2 segments of degree 7" in note
     assert s["reference.kind"] == "polynomial"
-    # to_dict / updated round trip
+    # Scenario.values (unset keys as None) parses again, and to_dict / updated round trip
+    import json
+
+    vals = json.loads(json.dumps(s.values))
+    assert np.array_equal(parse_scenario({**vals.pop(""), **vals}).reference().position(t), ref.position(t))
     s2 = s.updated({"outer_loop.gamma": 0.12})
     assert np.array_equal(s2.reference().position(t), ref.position(t))
 

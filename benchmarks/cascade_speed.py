@@ -23,7 +23,8 @@ import time
 import numpy as np
 
 from mpccert.cascade import InitialCondition, run_cascade
-from mpccert.mpc import CONTROLLERS, TrackingMPC, controller_certificate
+from mpccert.mpc import CONTROLLERS, TrackingMPC
+from mpccert.scenario import controller_certificate
 from mpccert.scenario import paper_scenario
 
 

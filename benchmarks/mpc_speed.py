@@ -515,7 +515,7 @@ def reference_run(cert: Any, scenario: Any, steps: int | None, controller: str) 
     ref = scenario.reference()
     res = simulate_outer_loop(mpc, ref, scenario.margin(), initial_error_at_rest(ref), steps=K, controller=controller)
     optimal = np.array([s == "optimal" for s in res.status]) & ~np.asarray(res.fallback)
-    active = np.array([not s.startswith("Solved (no constraint active") for s in res.raw_status])
+    active = np.array([p != "screen" for p in res.path])
     rho = np.array([mpc.radii(k) for k in range(K)])
     return Reference(np.array(res.x[:K]), np.array(res.u), optimal, np.array(res.cost), active,
                      mpc._condensed, rho), K
@@ -525,7 +525,7 @@ def run(controllers: Sequence[str], backends: Sequence[str], steps: int | None, 
         quiet: bool = False) -> tuple[list[BackendRun], list[str]]:
     """Run the benchmark; returns the runs and notes (skips, statuses)."""
     import mpccert
-    from mpccert.mpc import controller_certificate
+    from mpccert.scenario import controller_certificate
 
     notes: list[str] = []
     ca = casadi_module()

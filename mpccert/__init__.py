@@ -39,12 +39,12 @@ from .polytope import (
     sphere_polytope,
 )
 from .cascade import CascadeResult, simulate_cascade
-from .mpc import CONTROLLERS, MPCStep, TrackingMPC, controller_certificate
+from .mpc import CONTROLLERS, MPCStep, TrackingMPC
 from .quadrotor import QuadrotorParameters
 from .reference import FlatReference
 from .report import write_report
 from .rigorous import RigorousProof
-from .scenario import Scenario, load_scenario, paper_scenario
+from .scenario import Scenario, controller_certificate, load_scenario, paper_scenario
 from .sweep import PlantDisturbance, SweepResult, load_sweep, sweep
 from .simulate import SimulationResult, initial_error_at_rest, simulate_outer_loop
 from .stability import (

@@ -36,12 +36,27 @@ import numpy as np
 import numpy.typing as npt
 
 from .layout import INPUT_DIM, STATE_DIM
+from .outcomes import SolveAttempt, SolvePath, SolveStatus
 
 FloatArray = npt.NDArray[np.float64]
 
 # DAQP's constraint flags (sense): bit 1 = active, bit 2 = at the lower bound.
 _ACTIVE_UPPER = 1
 _ACTIVE_LOWER = 3
+
+DAQP_STATUS: dict[int, SolveStatus] = {
+    1: SolveStatus.OPTIMAL,
+    2: SolveStatus.OPTIMAL,  # soft optimal: only with soft constraints, which the MPC has none of
+    -1: SolveStatus.INFEASIBLE,
+    -2: SolveStatus.SOLVER_ERROR,  # cycling
+    -3: SolveStatus.INFEASIBLE,  # unbounded
+    -4: SolveStatus.MAX_ITERATIONS,
+    -5: SolveStatus.SOLVER_ERROR,  # non-convex
+    -6: SolveStatus.SOLVER_ERROR,  # overdetermined initial working set
+}
+"""DAQP's exit flags -> :class:`~mpccert.outcomes.SolveStatus` (an unknown flag, or this
+module's own -100/-101 for a failed factorisation, is ``SOLVER_ERROR``)."""
+
 
 DAQP_SETTINGS: dict[str, float] = {"primal_tol": 1e-10}
 """DAQP settings of the QP subproblems (DAQP's defaults otherwise).
@@ -363,8 +378,14 @@ class ActiveSetSolver:
         return V, lam
 
     def solve(self, x0: FloatArray, rho: FloatArray, k: int, U_cold: FloatArray | None = None
-              ) -> tuple[str, int, FloatArray | None]:
-        """Solve step ``(x0, k)``; returns ``(message, outer iterations, U or None)``.
+              ) -> tuple[SolveAttempt, FloatArray | None]:
+        """Solve step ``(x0, k)``; returns ``(the attempt, U or None)``.
+
+        The attempt's ``raw_status`` is ``"solved"``, ``"daqp_exit_<flag>"``
+        (its status from :data:`DAQP_STATUS`) or ``"kkt_above_tol"`` (the
+        SQP iteration limit: ``MAX_ITERATIONS``); ``iterations`` counts the
+        SQP (outer) iterations and ``warm_start`` says whether the previous
+        step's solution was the start.
 
         On success ``last_lam`` holds the multipliers and ``last_kkt`` the
         residual; the solution and its working set become the next step's
@@ -399,7 +420,9 @@ class ActiveSetSolver:
             if V is None:
                 self._warm = None
                 self.last_qp_iterations = qp_iters
-                return f"active set: DAQP exit flag {flag} at SQP iteration {it}", it, None
+                return SolveAttempt(SolvePath.ACTIVE_SET, DAQP_STATUS.get(flag, SolveStatus.SOLVER_ERROR),
+                                    f"daqp_exit_{flag}", it, f"DAQP exit flag {flag} at SQP iteration {it}",
+                                    warm_start=warm), None
             sense = np.where(lam > 0, _ACTIVE_UPPER, np.where(lam < 0, _ACTIVE_LOWER, 0)).astype(np.int32)
             terms_V = c.gradient_terms(V, g, y0)
             res = c.stationarity(lam, terms_V)  # cheap; the full residual only when this passes
@@ -408,8 +431,9 @@ class ActiveSetSolver:
             if res <= self.kkt_tol:
                 self._warm = (k, V, sense)
                 self.last_lam, self.last_kkt, self.last_qp_iterations = lam, res, qp_iters
-                return (f"Solved (active set: {it} SQP iteration{'s' if it > 1 else ''}, {qp_iters} DAQP iterations, "
-                        f"{int(np.count_nonzero(lam))} active rows{', warm' if warm else ''})"), it, V
+                return SolveAttempt(SolvePath.ACTIVE_SET, SolveStatus.OPTIMAL, "solved", it,
+                                    f"{it} SQP iteration{'s' if it > 1 else ''}, {qp_iters} DAQP iterations, "
+                                    f"{int(np.count_nonzero(lam))} active rows", warm_start=warm), V
             if used_fixed and res > 1e-3 * prev_res:
                 # no quadratic progress on the fixed working set: its Schur complement (conditioned like
                 # C_A H^-1 C_A') has reached its accuracy; DAQP's factorisation goes further
@@ -433,5 +457,6 @@ class ActiveSetSolver:
             self.last_kkt = res
         self._warm = None
         self.last_qp_iterations = qp_iters
-        return (f"active set: KKT residual {self.last_kkt:.1e} above {self.kkt_tol:g} after "
-                f"{self.max_iterations} SQP iterations"), self.max_iterations, None
+        return SolveAttempt(SolvePath.ACTIVE_SET, SolveStatus.MAX_ITERATIONS, "kkt_above_tol", self.max_iterations,
+                            f"KKT residual {self.last_kkt:.1e} above {self.kkt_tol:g} after "
+                            f"{self.max_iterations} SQP iterations", warm_start=warm), None

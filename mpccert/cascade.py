@@ -40,7 +40,7 @@ from .certificate import Check
 from .errors import DimensionError, InvalidParameterError, MpcCertError
 from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
 from .model import filter_coefficients
-from .mpc import CONTROLLERS, MPCStep, TrackingMPC, controller_certificate
+from .mpc import CONTROLLERS, MPCStep, TrackingMPC
 from .quadrotor import QuadrotorParameters, RigidBodyState, rotation_angle, yaw_rotation
 from .reference import ReferenceTrajectory, _attitude_jet_core
 from .simulate import SimulationResult, run_length
@@ -747,7 +747,7 @@ class CascadeResult:
                 self.max_attitude_error_final(window), "<=", attitude_tol),
             cmp("intervals where R_des turns more than max_turn per RK4 step", "integrator",
                 float(self.unresolved_intervals), "<=", 0.0),
-            cmp("steps without an optimal solve", "solver outcome", float(o.inaccurate), "<=", 0.0),
+            cmp("steps without an optimal solve", "solver outcome", float(o.not_optimal), "<=", 0.0),
         )
 
 
@@ -1023,6 +1023,7 @@ def run_cascade(
     us = np.empty((K, 3))
     status: list[str] = []
     raw: list[str] = []
+    paths: list[Any] = []
     fallback = np.zeros(K, dtype=bool)
     solve_s = np.empty(K)
     iters = np.empty(K, dtype=np.int64)
@@ -1059,7 +1060,8 @@ def run_cascade(
         u = np.asarray(st.u, dtype=np.float64)
         us[k] = u
         status.append(st.status)
-        raw.append(str(getattr(st, "raw_status", st.status)))
+        raw.append(st.raw_status)
+        paths.append(st.path)
         fallback[k] = st.fallback
         solve_s[k] = st.solve_s
         iters[k] = st.iterations
@@ -1162,6 +1164,7 @@ def run_cascade(
         iterations=iters, cost=cost, stage=stage, V=V, t_fine=t_fine, a_d_fine=ad, rho_fine=rho_fine,
         constraint_radius_fine=radius, polytope_gauge_fine=gauge, thrust_fine=thrust_fine,
         T_max=vehicle.T_max, delta=margin.delta, wall_s=wall, extra={"cascade": True, "substeps": M},
+        path=tuple(paths),
     )
     return CascadeResult(
         outer=outer, t=t_nodes, p=p, v=v, R=R, omega=w, p_ref=p_ref, thrust=T_nodes, torque=taus,
@@ -1247,7 +1250,7 @@ def simulate_cascade(
                 f"duration must be a positive whole number of samples h = {h}; got {dur} ({dur / h:.6g} samples)."
             )
         steps = int(k)
-    mpc = TrackingMPC(controller_certificate(scenario, controller), backend=backend, solver_settings=solver_settings)  # type: ignore[arg-type]
+    mpc = TrackingMPC(scenario.controller_certificate(controller), backend=backend, solver_settings=solver_settings)  # type: ignore[arg-type]
     return run_cascade(
         mpc, reference, margin, vehicle, initial, gains=gains, steps=steps, substeps=M, max_turn=max_turn,
         controller=controller,

@@ -161,22 +161,15 @@ def _parse_initial_error(text: str) -> list[float]:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
-    from .simulate import initial_error_at_rest, simulate_outer_loop
+    from .mpc import CONTROLLERS
 
     scenario = _scenario(args)
     names = list(CONTROLLERS) if args.controller == "all" else [args.controller]
     if args.cascade:
         return _cmd_simulate_cascade(args, scenario, names)
-    reference, margin = scenario.reference(), scenario.margin()
-    x0 = (
-        np.array(_parse_initial_error(args.initial_error)) if args.initial_error
-        else initial_error_at_rest(reference)
-    )
-    results = []
-    for name in names:
-        mpc = TrackingMPC(controller_certificate(scenario, name), backend=args.backend)
-        results.append(simulate_outer_loop(mpc, reference, margin, x0, controller=name))
+    x0 = np.array(_parse_initial_error(args.initial_error)) if args.initial_error else None
+    results = [scenario.simulate(name, backend=args.backend, x0=x0) for name in names]
+    x0 = results[0].x[0]
     if args.json:
         print(json.dumps([r.summary() for r in results], indent=2))
     else:

@@ -37,11 +37,15 @@ Three back ends, which agree to solver accuracy:
   warm-started from the previous step; an exact KKT check accepts the
   result, else the step goes to the fast back end's interior point.
 
-Solver outcomes are data: a step that does not end optimal falls back to
-the certified law :math:`\mathrm{sat}(Kx_k)` (Theorem 3; it lies in
+Solver outcomes are data (:mod:`mpccert.outcomes`): each solver's status
+word is mapped by one table onto a :class:`~mpccert.outcomes.SolveStatus`,
+and a step that does not end ``OPTIMAL`` falls back to the certified law
+:math:`\mathrm{sat}(Kx_k)` (Theorem 3; it lies in
 :math:`\mathscr U'' \subset \mathscr U'_{0|k}`), recorded in the
-:class:`MPCStep` (``path`` says which path produced ``u``, and
-``kkt_residual`` how well it solves the problem).
+:class:`MPCStep` (``path`` says which path produced ``u``, ``attempts``
+every solver call in order, and ``kkt_residual`` how well ``u`` solves the
+problem).  The certificates of the paper's three controllers are built by
+:meth:`mpccert.scenario.Scenario.controller_certificate`.
 """
 
 from __future__ import annotations
@@ -59,9 +63,10 @@ from ._validation import as_float_array, as_positive_int, as_scalar
 from .certificate import Certificate
 from .errors import InvalidParameterError
 from .layout import ACCELERATION, FILTER, INPUT_DIM, STATE_DIM
+from .outcomes import SolveAttempt, SolvePath, SolveStatus, clarabel_status, cvxpy_status
 
 __all__ = ["MPCStep", "TrackingMPC", "CONTROLLERS", "RETRY_MAX_STEP_FRACTION", "SCREEN_TOL", "PATHS",
-           "controller_certificate", "Backend", "Controller"]
+           "Backend", "Controller"]
 
 FloatArray = npt.NDArray[np.float64]
 Backend = Literal["fast", "cvxpy", "active-set"]
@@ -74,8 +79,6 @@ CONTROLLERS: dict[str, str] = {
     "baseline": "decoupled: cube, time-invariant radius min_t rho(t) (no auxiliary stabilising constraint)",
 }
 """The three controllers of the case study."""
-
-_OPTIMAL = "optimal"
 
 RETRY_MAX_STEP_FRACTION = 0.9
 """Step fraction of the fast path's retry solver (Clarabel's default is 0.99).
@@ -98,13 +101,15 @@ SCREEN_MAX_ITER = 12
 """Newton iterations of the screen before it hands the step on (it needs 3-6)."""
 
 PATHS: dict[str, str] = {
-    "screen": "the exact unconstrained Newton solve (no constraint active at the optimum)",
-    "active-set": "SQP on the condensed problem, QPs by DAQP, accepted by the KKT check",
-    "interior-point": "Clarabel (the fast or cvxpy back end, or the active-set back end's fallback)",
-    "retry": "Clarabel's second attempt with shorter steps (RETRY_MAX_STEP_FRACTION)",
-    "fallback": "sat(K x_k): no solver produced an optimal solution",
+    SolvePath.SCREEN.value: "the exact unconstrained Newton solve (no constraint active at the optimum)",
+    SolvePath.ACTIVE_SET.value: "SQP on the condensed problem, QPs by DAQP, accepted by the KKT check",
+    SolvePath.INTERIOR_POINT.value: "Clarabel (the fast or cvxpy back end, or the active-set back end's hand-over)",
+    SolvePath.RETRY.value: "Clarabel's second attempt with shorter steps (RETRY_MAX_STEP_FRACTION)",
+    SolvePath.FALLBACK.value: "sat(K x_k): no solver produced an optimal solution",
 }
-"""The values of :attr:`MPCStep.path`."""
+"""The values of :attr:`MPCStep.path` (:class:`~mpccert.outcomes.SolvePath`) with a description."""
+
+_Prediction = tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,11 +120,15 @@ class MPCStep:
     ----------
     u : (3,) ndarray
         The input applied: the first optimal input, or the fallback.
-    status : str
-        ``"optimal"``, ``"inaccurate"``, ``"infeasible"``, ``"max_iterations"``
-        or ``"solver_error"`` (the solver's own word is in ``raw_status``).
+    status : SolveStatus
+        The outcome of the last solver call (a ``str`` enum: ``"optimal"``,
+        ``"optimal_inaccurate"``, ``"infeasible"``, ``"max_iterations"`` or
+        ``"solver_error"``); a plain word is converted, an unknown one is
+        rejected.
     raw_status : str
-        The back end's status string.
+        That call's own status word (Clarabel's ``SolverStatus`` name,
+        cvxpy's ``problem.status``, ...; see
+        :attr:`mpccert.outcomes.SolveAttempt.raw_status`); never composed.
     fallback : bool
         Whether ``u`` is the fallback :math:`\\mathrm{sat}(Kx_k)`.
     solve_s : float
@@ -135,16 +144,19 @@ class MPCStep:
     cost : float
         The optimal cost :math:`J(x_k, U_k^*)` recomputed from the
         prediction (NaN when the solve failed).
-    path : str
-        Which path produced ``u``: a key of :data:`PATHS` (``"screen"``,
-        ``"active-set"``, ``"interior-point"``, ``"retry"``,
-        ``"fallback"``); ``"unknown"`` for a step not made by
-        :class:`TrackingMPC`.
+    path : SolvePath or None
+        Which path produced ``u`` (a ``str`` enum, a key of :data:`PATHS`:
+        ``"screen"``, ``"active-set"``, ``"interior-point"``, ``"retry"``,
+        ``"fallback"``); None for a step not made by :class:`TrackingMPC`.
     kkt_residual : float
         The relative KKT residual of the returned inputs with their
         multipliers (:func:`mpccert._active_set.kkt_residual`: stationarity
         of the full objective, primal feasibility, complementarity; the
         largest); NaN when unknown (the cvxpy back end, the fallback).
+    attempts : tuple of SolveAttempt
+        Every solver call of the step in order (screen, active set,
+        interior point, retry); the last one decided ``status``.  Empty for
+        a step not made by :class:`TrackingMPC`.
     """
 
     u: FloatArray
@@ -156,42 +168,31 @@ class MPCStep:
     x_pred: FloatArray
     u_pred: FloatArray
     cost: float
-    path: str = "unknown"
+    path: SolvePath | None = None
     kkt_residual: float = float("nan")
+    attempts: tuple[SolveAttempt, ...] = ()
+
+    def __post_init__(self) -> None:
+        try:
+            status = SolveStatus(self.status)
+            path = None if self.path is None else SolvePath(self.path)
+        except ValueError as exc:
+            raise InvalidParameterError(
+                f"MPCStep: {exc}; status must be one of {[s.value for s in SolveStatus]} and path one of "
+                f"{[p.value for p in SolvePath]} or None."
+            ) from None
+        object.__setattr__(self, "status", status)
+        object.__setattr__(self, "path", path)
 
     @property
     def optimal(self) -> bool:
-        """The solver returned an optimal solution."""
-        return self.status == _OPTIMAL
+        """The solver returned an optimal solution (``status is SolveStatus.OPTIMAL``)."""
+        return self.status is SolveStatus.OPTIMAL
 
-
-def controller_certificate(scenario: Any, controller: str, **overrides: Any) -> Certificate:
-    """The certificate of one of the paper's three controllers for a scenario.
-
-    ``"c-mpc"`` uses the dodecahedron, ``"d-mpc"`` the cube, both with the
-    time-varying :math:`\\rho(k)`; ``"baseline"`` uses the cube with the
-    constant radius :math:`\\min_t\\rho(t)` (see
-    :meth:`~mpccert.margin.ThrustMargin.to_time_invariant`).  The paper's
-    Baseline (from its reference [Alexpaper]) also has an auxiliary
-    stabilising constraint that the paper does not give; ours is the
-    time-invariant decoupled variant without it.
-    """
-    from .certificate import certify
-    from .polytope import cube, dodecahedron
-
-    if controller not in CONTROLLERS:
-        raise InvalidParameterError(f"controller must be one of {sorted(CONTROLLERS)}; got {controller!r}.")
-    margin = scenario.margin()
-    if controller == "baseline":
-        margin = margin.to_time_invariant()
-    poly = dodecahedron() if controller == "c-mpc" else cube()
-    settings = {**scenario.values["certificate"], **overrides}
-    o = scenario.values["outer_loop"]
-    return certify(
-        scenario.model(), margin, poly, o["Q"], o["R"], o["horizon"], Q_layout=o["Q_layout"],
-        mc_method=settings["mc_method"], kappa_fraction=settings["kappa_fraction"],
-        lu_factor=settings["lu_factor"], theta_factor=settings["theta_factor"],
-    )
+    @property
+    def retried(self) -> bool:
+        """Whether Clarabel's retry (:data:`RETRY_MAX_STEP_FRACTION`) was called in this step."""
+        return any(a.path is SolvePath.RETRY for a in self.attempts)
 
 
 def _clarabel_settings(settings: Mapping[str, Any] | None) -> Any:
@@ -317,8 +318,15 @@ class _FastProblem:
             self._retry_solver = clarabel.DefaultSolver(self.P, self.q, self.A, self.b, self.cones, st)
         return self._retry_solver
 
-    def solve(self, x0: FloatArray, rho: FloatArray, scale: float) -> tuple[str, int, tuple[FloatArray, FloatArray] | None]:
-        """Solve for ``z / scale`` (see :class:`TrackingMPC`, Notes) and return the unscaled prediction."""
+    def solve(self, x0: FloatArray, rho: FloatArray, scale: float
+              ) -> tuple[tuple[SolveAttempt, ...], SolveAttempt, _Prediction | None]:
+        """Solve for ``z / scale`` (see :class:`TrackingMPC`, Notes).
+
+        Returns the attempts in order (the first, and the retry if there was
+        one), the one that decides the outcome (the retry if it ended
+        ``OPTIMAL``, else the first) and the unscaled prediction when that
+        one ended ``OPTIMAL`` or ``OPTIMAL_INACCURATE`` (else None).
+        """
         b = self.b
         b[:STATE_DIM] = self._A_d @ (x0 / scale)
         b[self._lin] = rho[self._rho_index] / scale
@@ -326,33 +334,40 @@ class _FastProblem:
         # tau' y^2 >= sigma'^3  <=>  scale^2 tau' >= (scale sigma')^3, so the
         # unscaled tau = scale^2 tau' and the cost q stays fixed.
         b[-2] = scale ** -0.5
-        try:
-            self.solver.update(b=b)
-            sol = self.solver.solve()
-        except Exception as exc:  # a Rust panic or a data error from Clarabel: a status, not a crash
-            return f"solver_error: {type(exc).__name__}: {exc}", -1, None
-        raw = str(sol.status)
-        iterations = int(sol.iterations)
-        if raw != "Solved" and self.retry:
+        self.last_dual = None
+        first, sol = self._attempt(self.solver, b, SolvePath.INTERIOR_POINT)
+        attempts, decisive = (first,), first
+        if first.status is not SolveStatus.OPTIMAL and self.retry:
             try:
-                second = self._retry()
-                second.update(b=b)
-                sol2 = second.solve()
-            except Exception:  # noqa: BLE001 - keep the first outcome
+                second_solver = self._retry()
+            except Exception as exc:  # noqa: BLE001 - a settings error: keep the first outcome, record the call
+                second = SolveAttempt(SolvePath.RETRY, SolveStatus.SOLVER_ERROR, "exception", -1,
+                                      f"{type(exc).__name__}: {exc}")
                 sol2 = None
-            if sol2 is not None:
-                iterations += int(sol2.iterations)
-                if str(sol2.status) == "Solved":
-                    sol, raw = sol2, f"Solved (retry; first attempt {raw})"
-        if not raw.startswith("Solved") and raw != "AlmostSolved":
-            self.last_dual = None
-            return raw, iterations, None
+            else:
+                second, sol2 = self._attempt(second_solver, b, SolvePath.RETRY)
+            attempts = (first, second)
+            if second.status is SolveStatus.OPTIMAL:  # else the first outcome stands
+                decisive, sol = second, sol2
+        if sol is None or decisive.status not in (SolveStatus.OPTIMAL, SolveStatus.OPTIMAL_INACCURATE):
+            return attempts, decisive, None
         # multipliers of the polytope rows of the unscaled problem: J(U) = s^2 J'(U/s), rows unchanged
         self.last_dual = scale * np.asarray(sol.z)[self._lin]
         z = scale * np.asarray(sol.x)
         u = z[: self.nu].reshape(self.N, INPUT_DIM)
         x = np.vstack([x0, z[self.nu : self.nu + self.nx].reshape(self.N, STATE_DIM)])
-        return raw, iterations, (x, u)
+        return attempts, decisive, (x, u)
+
+    @staticmethod
+    def _attempt(solver: Any, b: FloatArray, path: SolvePath) -> tuple[SolveAttempt, Any]:
+        """One Clarabel call; an exception (a Rust panic, a data error) is a ``SOLVER_ERROR``, not a crash."""
+        try:
+            solver.update(b=b)
+            sol = solver.solve()
+        except Exception as exc:  # noqa: BLE001 - any failure of the back end is an outcome
+            return SolveAttempt(path, SolveStatus.SOLVER_ERROR, "exception", -1, f"{type(exc).__name__}: {exc}"), None
+        raw = str(sol.status)
+        return SolveAttempt(path, clarabel_status(raw), raw, int(sol.iterations)), sol
 
 
 class _UnconstrainedScreen:
@@ -392,7 +407,8 @@ class _UnconstrainedScreen:
         self.last_kkt = float("nan")
         self.last_U: FloatArray | None = None
 
-    def solve(self, x0: FloatArray, rho: FloatArray) -> tuple[str, int, tuple[FloatArray, FloatArray] | None]:
+    def solve(self, x0: FloatArray, rho: FloatArray) -> tuple[SolveAttempt, _Prediction | None]:
+        """The attempt (``raw_status`` ``"solved"``, ``"constraint_active"`` or ``"not_converged"``) and the prediction."""
         la = self._linalg
         c = self.cond
         g, y0 = c.parts(x0)
@@ -411,7 +427,7 @@ class _UnconstrainedScreen:
             try:
                 step = la.cho_solve(la.cho_factor(c.hessian(U, y0)), grad)
             except la.LinAlgError:  # pragma: no cover - hess >= 2H > 0
-                return "screen: Newton failed", it, None
+                return SolveAttempt(SolvePath.SCREEN, SolveStatus.SOLVER_ERROR, "newton_failed", it), None
             decrement = float(grad @ step)
             f0, allowance = c.f_allowance(U, g, y0)
             t = 1.0
@@ -419,15 +435,20 @@ class _UnconstrainedScreen:
                 t *= 0.5
             U = U - t * step
         if not converged:
-            return f"screen: Newton stopped at stationarity {res:.1e} after {self.max_iter} iterations", it, None
+            return SolveAttempt(SolvePath.SCREEN, SolveStatus.MAX_ITERATIONS, "not_converged", it,
+                                f"Newton stopped at stationarity {res:.1e} after {self.max_iter} iterations"), None
         self.last_U = U
         r, lo, hi = c.bounds(x0, rho)
         v = c.C @ U
         if not (np.all(v < hi) and np.all(v > lo)):
-            return "screen: a constraint is active", it, None
+            # not a failure: the unconstrained minimiser is not the answer, a constrained solver takes over
+            return SolveAttempt(SolvePath.SCREEN, SolveStatus.INFEASIBLE, "constraint_active", it,
+                                "the unconstrained minimiser violates a constraint row"), None
         self.last_kkt = res
         x = c.Phi @ x0 + c.Gamma @ U
-        return "Solved (no constraint active: exact unconstrained Newton solve)", it, (x, U.reshape(self.N, INPUT_DIM))
+        return (SolveAttempt(SolvePath.SCREEN, SolveStatus.OPTIMAL, "solved", it,
+                             "no constraint active: exact unconstrained Newton solve"),
+                (x, U.reshape(self.N, INPUT_DIM)))
 
 
 class _CvxpyProblem:
@@ -471,50 +492,38 @@ class _CvxpyProblem:
         if not self.problem.is_dpp():  # pragma: no cover - a construction error, not user input
             raise AssertionError("the MPC problem must be DPP")
 
-    def solve(self, x0: FloatArray, rho: FloatArray, scale: float) -> tuple[str, int, tuple[FloatArray, FloatArray] | None]:
-        cp = self._cp
+    def solve(self, x0: FloatArray, rho: FloatArray, scale: float
+              ) -> tuple[tuple[SolveAttempt, ...], SolveAttempt, _Prediction | None]:
+        """As :meth:`_FastProblem.solve`, through cvxpy (statuses mapped by :data:`~mpccert.outcomes.CVXPY_STATUS`)."""
         self.x0.value = x0 / scale
         self.rho.value = rho / scale
         self.y.value = scale ** -0.5
-        raw, n_it = self._solve_once(self.settings)
-        if raw != cp.OPTIMAL and self.retry:
+        first = self._solve_once(self.settings, SolvePath.INTERIOR_POINT)
+        attempts, decisive = (first,), first
+        if first.status is not SolveStatus.OPTIMAL and self.retry:
             retry_settings = {**self.settings, "max_step_fraction": RETRY_MAX_STEP_FRACTION}
-            raw2, n_it2 = self._solve_once(retry_settings)
-            n_it += max(n_it2, 0)
-            if raw2 == cp.OPTIMAL:
-                raw = f"optimal (retry; first attempt {raw})"
-        if raw.startswith("optimal (retry"):
-            raw_ok = True
-        else:
-            raw_ok = raw in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
-        if raw_ok and self.u.value is not None:
+            second = self._solve_once(retry_settings, SolvePath.RETRY)
+            attempts = (first, second)
+            if second.status is not SolveStatus.OPTIMAL:
+                # the first outcome stands; its solution is gone (cvxpy keeps the last solve's values)
+                return attempts, first, None
+            decisive = second
+        if decisive.status in (SolveStatus.OPTIMAL, SolveStatus.OPTIMAL_INACCURATE) and self.u.value is not None:
             x = scale * np.asarray(self.x.value).T
             x[0] = x0
-            return raw, n_it, (x, scale * np.asarray(self.u.value).T)
-        return raw, n_it, None
+            return attempts, decisive, (x, scale * np.asarray(self.u.value).T)
+        return attempts, decisive, None
 
-    def _solve_once(self, settings: Mapping[str, Any]) -> tuple[str, int]:
+    def _solve_once(self, settings: Mapping[str, Any], path: SolvePath) -> SolveAttempt:
         cp = self._cp
         try:
             self.problem.solve(solver=cp.CLARABEL, **settings)
         except cp.error.SolverError as exc:
-            return f"solver_error: {exc}", -1
+            return SolveAttempt(path, SolveStatus.SOLVER_ERROR, cp.SOLVER_ERROR, -1, str(exc))
         stats = self.problem.solver_stats
         iters = stats.num_iters if stats is not None and stats.num_iters is not None else -1
-        return str(self.problem.status), int(iters)
-
-
-def _normalise_status(raw: str) -> str:
-    key = raw.lower()
-    if key in ("solved", "optimal") or key.startswith(("solved (", "optimal (retry")):
-        return _OPTIMAL
-    if key in ("almostsolved", "optimal_inaccurate"):
-        return "inaccurate"
-    if "infeasible" in key:
-        return "infeasible"
-    if "maxiter" in key or "max_iter" in key or "maxtime" in key or "user_limit" in key:
-        return "max_iterations"
-    return "solver_error"
+        raw = str(self.problem.status)
+        return SolveAttempt(path, cvxpy_status(raw), raw, int(iters))
 
 
 class TrackingMPC:
@@ -546,7 +555,7 @@ class TrackingMPC:
         case it is the constrained optimum); default True.  Most steps of a
         closed loop after its transient have no active constraint, and this
         solves them in a fraction of an interior-point solve.
-        ``MPCStep.raw_status`` says which path solved the step.  The
+        ``MPCStep.path`` says which path solved the step.  The
         active-set back end skips it when the previous step (``k - 1``) had
         an active constraint.
     kkt_tol : float, optional
@@ -560,8 +569,8 @@ class TrackingMPC:
         When Clarabel does not end ``Solved`` (``optimal`` through cvxpy), solve the
         same data once more with shorter interior-point steps
         (:data:`RETRY_MAX_STEP_FRACTION`) before falling back (default
-        True).  ``MPCStep.raw_status`` then reads
-        ``"Solved (retry; first attempt ...)"``.  On the paper scenario from
+        True).  ``MPCStep.path`` is then ``"retry"`` when the retry
+        solved the step, and ``MPCStep.attempts`` lists both calls.  On the paper scenario from
         rest this turns the one ``AlmostSolved`` step of the Baseline (k = 42,
         a_d and eta on the boundary of the cube) into an optimal one.
 
@@ -599,8 +608,8 @@ class TrackingMPC:
     >>> from mpccert.mpc import TrackingMPC
     >>> mpc = TrackingMPC(mpccert.paper_scenario().certify())
     >>> step = mpc.step(np.zeros(12), 0)
-    >>> step.status, bool(np.allclose(step.u, 0, atol=1e-6))
-    ('optimal', True)
+    >>> step.status.value, step.path.value, bool(np.allclose(step.u, 0, atol=1e-6))
+    ('optimal', 'screen', True)
     """
 
     def __init__(
@@ -709,51 +718,55 @@ class TrackingMPC:
         rho = self.radii(k)
         N = self.horizon
         t0 = time.perf_counter()
-        sol = None
-        iters = 0
-        path = "interior-point"
+        attempts: list[SolveAttempt] = []
+        sol: _Prediction | None = None
+        decisive: SolveAttempt | None = None
+        path = SolvePath.INTERIOR_POINT
         kkt = float("nan")
-        status = ""
-        raw = ""
+        iters = 0
         skip_screen = self._sqp is not None and self._prev_active == k - 1
         if self._screen is not None and not skip_screen:
-            raw, iters, sol = self._screen.solve(x, rho)
+            decisive, sol = self._screen.solve(x, rho)
+            attempts.append(decisive)
             if sol is not None:
-                path, kkt, status = "screen", self._screen.last_kkt, _OPTIMAL
+                path, kkt = SolvePath.SCREEN, self._screen.last_kkt
                 if self._sqp is not None:  # the next step warm-starts from this solution
                     self._sqp.remember(k, sol[1].ravel())
         if sol is None and self._sqp is not None:
-            msg, iters, U = self._sqp.solve(x, rho, k)
+            decisive, U = self._sqp.solve(x, rho, k)
+            attempts.append(decisive)
             if U is not None:
                 assert self._condensed is not None
                 c = self._condensed
                 sol = (c.Phi @ x + c.Gamma @ U, U.reshape(N, INPUT_DIM))
-                raw, path, kkt, status = msg, "active-set", self._sqp.last_kkt, _OPTIMAL
+                path, kkt = SolvePath.ACTIVE_SET, self._sqp.last_kkt
                 if np.any(self._sqp.last_lam):
                     self._prev_active = k
-            else:
-                raw = msg
         if sol is None:
             scale = max(float(np.linalg.norm(x)), self._scale_floor)
-            ipm_raw, n_ipm, sol = self._problem.solve(x, rho, scale)
-            iters = n_ipm
-            status = _normalise_status(ipm_raw)
-            path = "retry" if "retry" in ipm_raw else "interior-point"
-            raw = ipm_raw if self._sqp is None else f"{ipm_raw} [after the active-set path: {raw}]"
+            ipm, decisive, sol = self._problem.solve(x, rho, scale)
+            attempts += ipm
+            path = decisive.path
             if self._sqp is not None:
                 self._prev_active = k  # the active-set path failed: most likely a hard, constrained step
-            if sol is not None and status == _OPTIMAL:
+            if sol is not None and decisive.status is SolveStatus.OPTIMAL:
                 kkt = self._ipm_kkt(x, rho, sol[1])
+            # iterations of the interior point: the first attempt and the retry together
+            iters = sum(max(a.iterations, 0) for a in ipm) if any(a.iterations >= 0 for a in ipm) else -1
+        else:
+            assert decisive is not None
+            iters = decisive.iterations
+        assert decisive is not None
         solve_s = time.perf_counter() - t0
-        if status == _OPTIMAL and sol is not None:
+        if decisive.status is SolveStatus.OPTIMAL and sol is not None:
             x_pred, u_pred = sol
-            return MPCStep(u_pred[0].copy(), status, raw, False, solve_s, iters, x_pred, u_pred,
-                           self.cost(x_pred, u_pred), path, kkt)
+            return MPCStep(u_pred[0].copy(), decisive.status, decisive.raw_status, False, solve_s, iters, x_pred,
+                           u_pred, self.cost(x_pred, u_pred), path, kkt, tuple(attempts))
         nan_x = np.full((N + 1, STATE_DIM), np.nan)
         nan_u = np.full((N, INPUT_DIM), np.nan)
         u = self._cert.saturated_gain(x)
-        return MPCStep(u, status or _normalise_status(raw), raw, True, solve_s, iters, nan_x, nan_u, float("nan"),
-                       "fallback", float("nan"))
+        return MPCStep(u, decisive.status, decisive.raw_status, True, solve_s, iters, nan_x, nan_u, float("nan"),
+                       SolvePath.FALLBACK, float("nan"), tuple(attempts))
 
     def _ipm_kkt(self, x: FloatArray, rho: FloatArray, u_pred: FloatArray) -> float:
         """The KKT residual of Clarabel's solution with its own multipliers (NaN for cvxpy)."""

@@ -218,15 +218,11 @@ def build_blocks(
     ]
     if simulate and cert.rho_star > 0:
         tick("simulation")
-        from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
+        from .mpc import CONTROLLERS
         from .plots import plot_outer_loop
-        from .simulate import initial_error_at_rest, simulate_outer_loop
 
-        x0 = initial_error_at_rest(scenario.reference())
-        results = []
-        for name in CONTROLLERS:
-            mpc = TrackingMPC(controller_certificate(scenario, name))
-            results.append(simulate_outer_loop(mpc, scenario.reference(), margin, x0, controller=name))
+        results = [scenario.simulate(name) for name in CONTROLLERS]
+        x0 = results[0].x[0]
         figures += plot_outer_loop(results, out_dir)
         rows = []
         fails = []

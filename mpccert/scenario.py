@@ -10,6 +10,15 @@ required keys and values of the wrong type.
 The paper's case study is bundled: :func:`paper_scenario`, or
 ``mpccert certify --scenario paper``; the same file is shipped as
 ``examples/paper.toml``.
+
+:class:`Scenario` is the only reader of the schema: its methods build the
+library's objects from the table (:meth:`Scenario.model`,
+:meth:`Scenario.reference`, :meth:`Scenario.margin`,
+:meth:`Scenario.initial_condition`, :meth:`Scenario.gains`, ...) and run
+the flows a user runs (:meth:`Scenario.certify`,
+:meth:`Scenario.controller_certificate`, :meth:`Scenario.simulate`,
+:meth:`Scenario.cascade`); the modules below it take those objects, never
+the table.  The CLI and the report call the same methods.
 """
 
 from __future__ import annotations
@@ -20,16 +29,30 @@ from functools import cached_property
 from importlib import resources
 from os import PathLike
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
-from .errors import MpcCertError, ScenarioError
+import numpy as np
+
+from .cascade import DEFAULT_MAX_TURN, AttitudeGains, CascadeResult, InitialCondition, run_cascade
+from .certificate import Certificate, certify
+from .errors import ExpressionError, InvalidParameterError, MpcCertError, ScenarioError
+from .expressions import expression_size
+from .margin import ThrustMargin
+from .model import OuterLoopModel
+from .mpc import CONTROLLERS, Backend, TrackingMPC
+from .polytope import Polytope, cube, dodecahedron, polytope_by_name
+from .quadrotor import QuadrotorParameters, RigidBodyState, yaw_rotation
+from .reference import FlatReference
+from .simulate import SimulationResult, simulate_outer_loop
+from .stability import DEFAULT_CIRCLE_TOL
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["Scenario", "load_scenario", "paper_scenario", "parse_scenario", "SCHEMA", "BUNDLED"]
+__all__ = ["Scenario", "load_scenario", "paper_scenario", "parse_scenario", "controller_certificate", "SCHEMA",
+           "BUNDLED"]
 
 _REQUIRED = object()
 
@@ -277,19 +300,12 @@ class Scenario:
         run (``sqrt(t)`` as the yaw at ``t = 0``) is bad input for every
         subcommand, not a failure in the middle of a simulation.
         """
-        import numpy as np
-
-        from .cascade import AttitudeGains, InitialCondition
-        from .errors import ExpressionError
-
         self.polytope()
         self.model()
         ref = self.reference()
         vehicle = self.vehicle()
         o = self.values["outer_loop"]
         n = round(self.values[""]["duration"] / o["h"]) + o["horizon"]
-        from .expressions import expression_size
-
         nodes = sum(expression_size(e) for order in (1, 2) for e in ref.derivative_expr(order))
         if n * nodes > MAX_MARGIN_WORK:
             raise ScenarioError(
@@ -320,27 +336,16 @@ class Scenario:
                 f"{self.source}: reference: the body rate or the torque of the reference is not finite at "
                 f"t = {t_bad!r}. Change reference.position or reference.yaw."
             )
-        inner = self.values["inner_loop"]
-        self._once(
-            "gains",
-            lambda: AttitudeGains.proportional(
-                vehicle.J, omega_factor=inner["K_omega_factor"], attitude_factor=inner["K_R_factor"], k=inner["k"]
-            ),
-            "inner_loop",
-        )
-        self._once("initial", lambda: InitialCondition.from_scenario(self), "simulation")
+        self.gains()
+        self.initial_condition()
 
-    def model(self) -> Any:
+    def model(self) -> OuterLoopModel:
         """The :class:`~mpccert.model.OuterLoopModel` of ``[vehicle]`` and ``[outer_loop]``."""
-        from .model import OuterLoopModel
-
         v, o = self.values["vehicle"], self.values["outer_loop"]
         return self._once("model", lambda: OuterLoopModel(drag=v["drag"], gamma=o["gamma"], h=o["h"]), "outer_loop.h, outer_loop.gamma")
 
-    def reference(self) -> Any:
+    def reference(self) -> FlatReference:
         """The :class:`~mpccert.reference.FlatReference` of ``[reference]``."""
-        from .reference import FlatReference
-
         v, r = self.values["vehicle"], self.values["reference"]
         return self._once(
             "reference",
@@ -348,10 +353,8 @@ class Scenario:
             "reference.",
         )
 
-    def vehicle(self) -> Any:
+    def vehicle(self) -> QuadrotorParameters:
         """The :class:`~mpccert.quadrotor.QuadrotorParameters` of ``[vehicle]``."""
-        from .quadrotor import QuadrotorParameters
-
         v = self.values["vehicle"]
         return self._once(
             "vehicle",
@@ -361,10 +364,8 @@ class Scenario:
             "vehicle",
         )
 
-    def margin(self) -> Any:
+    def margin(self) -> ThrustMargin:
         """The :class:`~mpccert.margin.ThrustMargin` over the run plus the horizon."""
-        from .margin import ThrustMargin
-
         v, o = self.values["vehicle"], self.values["outer_loop"]
         ref = self.reference()
         return self._once(
@@ -376,40 +377,245 @@ class Scenario:
             "thrust margin",
         )
 
-    def polytope(self) -> Any:
+    def polytope(self) -> Polytope:
         """The polytope named by ``outer_loop.polytope``."""
-        from .polytope import polytope_by_name
-
         return self._once("polytope", lambda: polytope_by_name(self.values["outer_loop"]["polytope"]), "outer_loop.polytope")
 
-    def certify(self, *, rigorous: bool = False, **overrides: Any) -> Any:
-        """:func:`~mpccert.certificate.certify` with the scenario's settings.
+    @property
+    def h(self) -> float:
+        """The sampling period ``outer_loop.h`` [s]."""
+        return float(self.values["outer_loop"]["h"])
 
-        Keyword arguments override ``[certificate]`` settings
-        (``mc_method``, ``kappa_fraction``, ``lu_factor``, ``theta_factor``).
-        ``rigorous=True`` proves every check in ball arithmetic
-        (:mod:`mpccert.rigorous`).
+    @property
+    def duration(self) -> float:
+        """The length of the run ``duration`` [s] (a whole number of samples)."""
+        return float(self.values[""]["duration"])
+
+    @property
+    def substeps(self) -> int:
+        """RK4 steps per sample of the cascade run, ``simulation.substeps``."""
+        return int(self.values["simulation"]["substeps"])
+
+    def steps_of(self, duration: float) -> int:
+        """The number of MPC samples in ``duration`` seconds, at most the scenario's.
+
+        Raises
+        ------
+        InvalidParameterError
+            If ``duration`` is not a positive whole number of samples ``h``
+            or exceeds the scenario's ``duration``.
         """
-        from .certificate import certify
+        h = self.h
+        if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not duration > 0:
+            raise InvalidParameterError(f"duration must be a positive number of seconds; got {duration!r}.")
+        k = round(duration / h)
+        if k < 1 or abs(k * h - duration) > 1e-9 * max(1.0, duration):
+            raise InvalidParameterError(
+                f"duration must be a positive whole number of samples h = {h}; got {duration} "
+                f"({duration / h:.6g} samples). Use e.g. {max(1, k) * h:g}."
+            )
+        if k > round(self.duration / h):
+            raise InvalidParameterError(
+                f"duration = {duration:g} s exceeds the scenario's duration = {self.duration:g} s "
+                "(the certificate's radii cover only the scenario's run); raise the scenario's duration."
+            )
+        return int(k)
 
+    def gains(self) -> AttitudeGains:
+        """The inner-loop gains of ``[inner_loop]``: :math:`K_\\omega`, :math:`K_R` as factors of ``J``, and ``k``."""
+        inner = self.values["inner_loop"]
+        return self._once(
+            "gains",
+            lambda: AttitudeGains.proportional(
+                self.vehicle().J, omega_factor=inner["K_omega_factor"], attitude_factor=inner["K_R_factor"],
+                k=inner["k"],
+            ),
+            "inner_loop",
+        )
+
+    def initial_condition(self) -> InitialCondition:
+        """The cascade's initial state of ``[simulation]`` (keys ``initial_*``).
+
+        Level, heading ``simulation.initial_yaw`` (absent: the reference's
+        :math:`\\bar\\psi(0)`), at ``initial_position`` with
+        ``initial_velocity`` and ``initial_angular_velocity``, filter at
+        rest (:math:`a_d = \\eta = 0`).
+        """
+        sim = self.values["simulation"]
+
+        def build() -> InitialCondition:
+            yaw = sim["initial_yaw"]
+            psi = float(self.reference().yaw(0.0)[0]) if yaw is None else float(yaw)
+            body = RigidBodyState(
+                p=sim["initial_position"], v=sim["initial_velocity"], R=yaw_rotation(psi),
+                omega=sim["initial_angular_velocity"],
+            )
+            return InitialCondition(body)
+
+        return self._once("initial", build, "simulation")
+
+    def _certificate_settings(self, overrides: Mapping[str, Any]) -> dict[str, Any]:
         unknown = set(overrides) - set(SCHEMA["certificate"])
         if unknown:
             raise ScenarioError(
                 f"unknown certificate override(s) {sorted(unknown)}; allowed: {sorted(SCHEMA['certificate'])}."
             )
-        settings = {**self.values["certificate"], **overrides}
+        return {**self.values["certificate"], **overrides}
+
+    def _certify(self, margin: ThrustMargin, poly: Polytope, settings: Mapping[str, Any], rigorous: bool) -> Certificate:
         o = self.values["outer_loop"]
-        model, margin, poly = self.model(), self.margin(), self.polytope()
+        return certify(
+            self.model(), margin, poly, o["Q"], o["R"], o["horizon"], Q_layout=o["Q_layout"],
+            mc_method=settings["mc_method"], kappa_fraction=settings["kappa_fraction"],
+            lu_factor=settings["lu_factor"], theta_factor=settings["theta_factor"],
+            rigorous=rigorous,
+        )
+
+    def certify(self, *, rigorous: bool = False, **overrides: Any) -> Certificate:
+        """:func:`~mpccert.certificate.certify` with the scenario's settings.
+
+        Keyword arguments override ``[certificate]`` settings
+        (``mc_method``, ``kappa_fraction``, ``lu_factor``, ``theta_factor``);
+        any other name is a :class:`~mpccert.errors.ScenarioError`.
+        ``rigorous=True`` proves every check in ball arithmetic
+        (:mod:`mpccert.rigorous`).
+        """
+        settings = self._certificate_settings(overrides)
+        margin, poly = self.margin(), self.polytope()
         return self._once(
             "certificate:" + ("rigorous:" if rigorous else "") + repr(sorted(settings.items())),
-            lambda: certify(
-                model, margin, poly, o["Q"], o["R"], o["horizon"], Q_layout=o["Q_layout"],
-                mc_method=settings["mc_method"], kappa_fraction=settings["kappa_fraction"],
-                lu_factor=settings["lu_factor"], theta_factor=settings["theta_factor"],
-                rigorous=rigorous,
-            ),
+            lambda: self._certify(margin, poly, settings, rigorous),
             "certificate",
         )
+
+    def controller_certificate(self, controller: str, **overrides: Any) -> Certificate:
+        """The certificate of one of the paper's three controllers (:data:`~mpccert.mpc.CONTROLLERS`).
+
+        ``"c-mpc"`` uses the dodecahedron, ``"d-mpc"`` the cube, both with
+        the time-varying :math:`\\rho(k)`; ``"baseline"`` uses the cube with
+        the constant radius :math:`\\min_t\\rho(t)` (see
+        :meth:`~mpccert.margin.ThrustMargin.to_time_invariant`).  The
+        scenario's ``outer_loop.polytope`` is not used.  The paper's
+        Baseline (from its reference [Alexpaper]) also has an auxiliary
+        stabilising constraint that the paper does not give; ours is the
+        time-invariant decoupled variant without it.  ``overrides`` as in
+        :meth:`certify`.
+        """
+        if controller not in CONTROLLERS:
+            raise InvalidParameterError(f"controller must be one of {sorted(CONTROLLERS)}; got {controller!r}.")
+        settings = self._certificate_settings(overrides)
+
+        def build() -> Certificate:
+            margin = self.margin()
+            if controller == "baseline":
+                margin = margin.to_time_invariant()
+            poly = dodecahedron() if controller == "c-mpc" else cube()
+            return self._certify(margin, poly, settings, False)
+
+        return self._once(f"controller:{controller}:{sorted(settings.items())!r}", build, f"certificate of {controller}")
+
+    def simulate(
+        self,
+        controller: str,
+        *,
+        backend: Backend = "fast",
+        x0: Any = None,
+        steps: int | None = None,
+        solver_settings: Mapping[str, Any] | None = None,
+        disturbance: Any = None,
+    ) -> SimulationResult:
+        """Run one of the paper's controllers over the scenario's outer loop: the one closed-loop runner.
+
+        Builds :class:`~mpccert.mpc.TrackingMPC` on
+        :meth:`controller_certificate` and calls
+        :func:`~mpccert.simulate.simulate_outer_loop` with the scenario's
+        reference and its (time-varying) thrust margin.
+
+        Parameters
+        ----------
+        controller : {"c-mpc", "d-mpc", "baseline"}
+        backend : {"fast", "cvxpy", "active-set"}, optional
+            Default ``"fast"``.
+        x0 : (12,) array_like, optional
+            Initial error (block order); default the error of
+            :meth:`initial_condition` (``[simulation]``: position and
+            velocity, filter at rest), the same start as the cascade's and
+            the sweep's (docs/paper-notes.md, note 55).  For the defaults
+            it is :func:`~mpccert.simulate.initial_error_at_rest`.
+        steps : int, optional
+            MPC steps; default the whole run.
+        solver_settings : mapping, optional
+            Clarabel settings (see :class:`~mpccert.mpc.TrackingMPC`).
+        disturbance : object, optional
+            A disturbed plant (see :func:`~mpccert.simulate.simulate_outer_loop`).
+
+        Returns
+        -------
+        SimulationResult
+        """
+        mpc = TrackingMPC(self.controller_certificate(controller), backend=backend, solver_settings=solver_settings)
+        reference = self.reference()
+        start = self.initial_condition().error_state(reference) if x0 is None else x0
+        return simulate_outer_loop(mpc, reference, self.margin(), start, steps=steps, controller=controller,
+                                   disturbance=disturbance)
+
+    def cascade(
+        self,
+        controller: str = "c-mpc",
+        *,
+        initial: InitialCondition | None = None,
+        duration: float | None = None,
+        substeps: int | None = None,
+        max_turn: float = DEFAULT_MAX_TURN,
+        gains: AttitudeGains | None = None,
+        backend: Backend = "fast",
+        solver_settings: Mapping[str, Any] | None = None,
+    ) -> CascadeResult:
+        """Simulate the full cascade (rigid body, inner loop, MPC) under one of the paper's controllers.
+
+        Parameters
+        ----------
+        controller : {"c-mpc", "d-mpc", "baseline"}, optional
+            Default ``"c-mpc"``.
+        initial : InitialCondition, optional
+            Default :meth:`initial_condition`.
+        duration : float, optional
+            Length of the run [s], a whole number of samples, at most the
+            scenario's ``duration``; default the scenario's.
+        substeps : int, optional
+            RK4 steps per sample; default ``simulation.substeps``.
+        max_turn : float, optional
+            Refinement threshold of :func:`~mpccert.cascade.run_cascade` [rad].
+        gains : AttitudeGains, optional
+            Default :meth:`gains`.
+        backend : {"fast", "cvxpy", "active-set"}, optional
+            MPC back end.
+        solver_settings : mapping, optional
+            Passed to :class:`~mpccert.mpc.TrackingMPC`.
+
+        Returns
+        -------
+        CascadeResult
+        """
+        if controller not in CONTROLLERS:
+            raise InvalidParameterError(f"controller must be one of {sorted(CONTROLLERS)}; got {controller!r}.")
+        steps = None if duration is None else self.steps_of(duration)
+        mpc = TrackingMPC(self.controller_certificate(controller), backend=backend, solver_settings=solver_settings)
+        return run_cascade(
+            mpc, self.reference(), self.margin(), self.vehicle(),
+            self.initial_condition() if initial is None else initial,
+            gains=self.gains() if gains is None else gains, steps=steps,
+            substeps=self.substeps if substeps is None else substeps, max_turn=max_turn, controller=controller,
+        )
+
+
+def controller_certificate(scenario: Scenario, controller: str, **overrides: Any) -> Certificate:
+    """:meth:`Scenario.controller_certificate`: the certificate of ``"c-mpc"``, ``"d-mpc"`` or ``"baseline"``."""
+    if not isinstance(scenario, Scenario):
+        raise InvalidParameterError(
+            f"scenario must be a Scenario (from load_scenario or paper_scenario); got {type(scenario).__name__}."
+        )
+    return scenario.controller_certificate(controller, **overrides)
 
 
 def parse_scenario(data: dict[str, Any], *, source: str = "<memory>") -> Scenario:
@@ -516,8 +722,6 @@ def _check_values(values: dict[str, dict[str, Any]], source: str) -> None:
         raise fail("vehicle.g", g, "must be > 0 (the gravitational acceleration in m/s^2, e.g. 9.81)")
     if not T_max > g:
         raise fail("vehicle.T_max", T_max, f"must exceed vehicle.g = {g:g} (the vehicle must be able to hover)")
-    from .stability import DEFAULT_CIRCLE_TOL
-
     for i, d in enumerate(veh["drag"]):
         if not d > 0:
             raise fail(f"vehicle.drag[{i}]", d, "must be > 0 (mass-normalised drag in 1/s; the paper assumes d > 0)")
@@ -568,8 +772,6 @@ def _check_values(values: dict[str, dict[str, Any]], source: str) -> None:
 
 def _check_matrix(source: str, key: str, value: Any, n: int, definite: str | None) -> None:
     """A weight or vehicle matrix (a diagonal or an n x n nested list): finite; symmetric PD if asked."""
-    import numpy as np
-
     arr = np.array(value, dtype=np.float64)
     if arr.ndim == 1:
         arr = np.diag(arr)

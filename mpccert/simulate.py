@@ -24,6 +24,7 @@ from .errors import InvalidParameterError
 from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
 from .model import filter_coefficients
 from .mpc import TrackingMPC
+from .outcomes import SolvePath, SolveStatus
 
 __all__ = ["SimulationResult", "simulate_outer_loop", "initial_error_at_rest", "run_length"]
 
@@ -68,10 +69,10 @@ class SimulationResult:
         States (block order).
     u : (K, 3) ndarray
         Applied inputs.
-    status : tuple of str
+    status : tuple of SolveStatus
         Solver status per step (see :class:`~mpccert.mpc.MPCStep`).
     raw_status : tuple of str
-        The back end's own status per step.
+        The back end's own status word per step.
     fallback : (K,) bool ndarray
         Steps that used :math:`\\mathrm{sat}(Kx_k)`.
     solve_s : (K,) ndarray
@@ -97,6 +98,11 @@ class SimulationResult:
     T_max, delta : float
     wall_s : float
         Wall time of the whole run [s].
+    extra : dict
+        Run-specific data (the disturbance, the cascade's settings).
+    path : tuple of SolvePath or None
+        The path that produced each step's input (:attr:`MPCStep.path`);
+        empty when not recorded.
     """
 
     controller: str
@@ -122,6 +128,7 @@ class SimulationResult:
     delta: float
     wall_s: float
     extra: dict[str, Any] = field(default_factory=dict)
+    path: tuple[SolvePath | None, ...] = ()
 
     # ------------------------------------------------------------ figures
     @property
@@ -173,13 +180,18 @@ class SimulationResult:
 
     @property
     def retries(self) -> int:
-        """Number of steps the fast path solved only on its retry (see ``TrackingMPC(retry=...)``)."""
-        return int(sum("retry" in s for s in self.raw_status))
+        """Number of steps solved by Clarabel's retry (path ``"retry"``; see ``TrackingMPC(retry=...)``)."""
+        return int(sum(p is SolvePath.RETRY for p in self.path))
+
+    @property
+    def not_optimal(self) -> int:
+        """Number of steps whose solver status was not ``OPTIMAL`` (each of them applied the fallback)."""
+        return int(sum(s != SolveStatus.OPTIMAL for s in self.status))
 
     @property
     def inaccurate(self) -> int:
-        """Number of steps whose solver status was not optimal."""
-        return int(sum(s != "optimal" for s in self.status))
+        """Deprecated alias of :attr:`not_optimal` (the JSON key ``"inaccurate"`` of ``summary()``)."""
+        return self.not_optimal
 
     def checks(
         self,
@@ -234,7 +246,7 @@ class SimulationResult:
                 key="thrust_max", tolerance=constraint_tol),
             cmp("error converges: ||x_K|| / ||x_0||", "Theorem 3 (UGAS)", xK / x0 if x0 > 0 else 0.0, "<=", converge_ratio,
                 key="converges"),
-            cmp("steps without an optimal solve", "solver outcome", float(self.inaccurate), "<=", 0.0, key="solver_optimal"),
+            cmp("steps without an optimal solve", "solver outcome", float(self.not_optimal), "<=", 0.0, key="solver_optimal"),
         )
 
     def summary(self) -> dict[str, Any]:
@@ -253,7 +265,8 @@ class SimulationResult:
             "max_thrust": self.max_thrust,
             "max_cost_increase": num(self.max_cost_increase),
             "fallbacks": self.fallbacks,
-            "inaccurate": self.inaccurate,
+            "not_optimal": self.not_optimal,
+            "inaccurate": self.not_optimal,
             "retries": self.retries,
             "median_solve_ms": float(np.median(self.solve_s) * 1e3),
             "wall_s": self.wall_s,
@@ -320,8 +333,9 @@ def simulate_outer_loop(
     xs = np.empty((K + 1, STATE_DIM))
     us = np.empty((K, 3))
     xs[0] = x0
-    status: list[str] = []
+    status: list[SolveStatus] = []
     raw: list[str] = []
+    paths: list[SolvePath | None] = []
     fallback = np.zeros(K, dtype=bool)
     solve_s = np.empty(K)
     iters = np.empty(K, dtype=np.int64)
@@ -333,6 +347,7 @@ def simulate_outer_loop(
         us[k] = st.u
         status.append(st.status)
         raw.append(st.raw_status)
+        paths.append(st.path)
         fallback[k] = st.fallback
         solve_s[k] = st.solve_s
         iters[k] = st.iterations
@@ -368,5 +383,5 @@ def simulate_outer_loop(
         stage=stage, V=V, t_fine=t_fine, a_d_fine=ad, rho_fine=rho_fine,
         constraint_radius_fine=radius, polytope_gauge_fine=gauge, thrust_fine=thrust,
         T_max=margin.T_max, delta=margin.delta, wall_s=wall,
-        extra={} if disturbance is None else {"disturbance": disturbance.describe()},
+        extra={} if disturbance is None else {"disturbance": disturbance.describe()}, path=tuple(paths),
     )

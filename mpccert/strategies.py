@@ -658,14 +658,12 @@ def certificates(
 def scenario_certificates(
     scenario: Any, controllers: Sequence[str] = ("c-mpc", "d-mpc", "baseline")
 ) -> st.SearchStrategy[Certificate]:
-    """The certificates of a scenario's controllers (:func:`~mpccert.mpc.controller_certificate`).
+    """The certificates of a scenario's controllers (:meth:`~mpccert.scenario.Scenario.controller_certificate`).
 
     They are computed once, when the strategy is built; the strategy picks
     one.  ``"c-mpc"`` (the dodecahedron) shrinks first.
     """
-    from .mpc import controller_certificate
-
-    certs = [controller_certificate(scenario, name) for name in controllers]
+    certs = [scenario.controller_certificate(name) for name in controllers]
     if not certs:
         raise InvalidParameterError("controllers must name at least one controller.")
     return st.sampled_from(certs)

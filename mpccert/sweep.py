@@ -817,7 +817,7 @@ def evaluate_point(base: Scenario, point: SweepPoint, compute: Compute) -> dict[
         except Exception as exc:
             errors.append(("certificate", exc))
     if scenario is not None and compute.closed_loop:
-        from .mpc import TrackingMPC, controller_certificate
+        from .mpc import TrackingMPC
         from .simulate import initial_error_at_rest, simulate_outer_loop
 
         dist = PlantDisturbance(**point.disturbance) if point.disturbance is not None else None
@@ -825,7 +825,7 @@ def evaluate_point(base: Scenario, point: SweepPoint, compute: Compute) -> dict[
             pre = f"{name}."
             try:
                 ref, margin = scenario.reference(), scenario.margin()
-                ccert = controller_certificate(scenario, name)
+                ccert = scenario.controller_certificate(name)
                 rec[f"{pre}certified"] = bool(ccert.holds)
                 rec[f"{pre}rho_star"] = _finite(ccert.rho_star)
                 sim = scenario.values["simulation"]

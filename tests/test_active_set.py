@@ -30,7 +30,9 @@ import pytest
 
 from mpccert.errors import InvalidParameterError
 from mpccert.layout import ACCELERATION, FILTER, INPUT_DIM, POSITION, STATE_DIM, VELOCITY
-from mpccert.mpc import CONTROLLERS, PATHS, SCREEN_MAX_ITER, SCREEN_TOL, TrackingMPC, controller_certificate
+from mpccert.mpc import CONTROLLERS, PATHS, SCREEN_MAX_ITER, SCREEN_TOL, TrackingMPC
+from mpccert.outcomes import SolvePath, SolveStatus
+from mpccert.scenario import controller_certificate
 from mpccert.simulate import initial_error_at_rest, simulate_outer_loop
 
 from test_mpc import TIGHT, gap_allowance, random_admissible
@@ -69,8 +71,8 @@ def constrained_states(cert, n, seed):
     rng = np.random.default_rng(seed)
     while len(out) < n:
         for x, k in random_admissible(rng, cert, 4):
-            raw, _, sol = mpc._screen.solve(x, mpc.radii(k))
-            if sol is None and raw == "screen: a constraint is active":
+            attempt, sol = mpc._screen.solve(x, mpc.radii(k))
+            if sol is None and attempt.raw_status == "constraint_active":
                 out.append((x, k))
     return out[:n]
 
@@ -244,7 +246,7 @@ def test_warm_and_cold_solves_agree(name, certs, fast_runs):
         cold.reset()
         c = cold.step(run.x[k], k)
         assert w.optimal and c.optimal
-        n_warm += "warm" in w.raw_status
+        n_warm += any(a.warm_start for a in w.attempts)
         np.testing.assert_allclose(w.u, c.u, atol=1e-6)
         assert w.cost == pytest.approx(c.cost, rel=1e-9)
     assert n_warm >= 20  # the warm start was used
@@ -279,7 +281,10 @@ def test_fallback_paths_are_taken_and_recorded(certs, paper):
     one = TrackingMPC(cert, backend="active-set", max_sqp_iterations=1)
     s = one.step(x0, 0)
     assert s.path == "interior-point" and s.optimal and not s.fallback
-    assert "after the active-set path: active set: KKT residual" in s.raw_status
+    assert [(a.path, a.status, a.raw_status) for a in s.attempts] == [
+        (SolvePath.SCREEN, SolveStatus.INFEASIBLE, "constraint_active"),
+        (SolvePath.ACTIVE_SET, SolveStatus.MAX_ITERATIONS, "kkt_above_tol"),
+        (SolvePath.INTERIOR_POINT, SolveStatus.OPTIMAL, "Solved")]
     assert 0 < s.kkt_residual < 1e-3  # Clarabel's own multipliers: accurate to its tolerances, not to 1e-9
     # and when Clarabel fails too, the certified law sat(Kx)
     none = TrackingMPC(cert, backend="active-set", max_sqp_iterations=1, solver_settings={"max_iter": 1}, retry=False)
@@ -287,7 +292,7 @@ def test_fallback_paths_are_taken_and_recorded(certs, paper):
     assert f.path == "fallback" and f.fallback and not f.optimal
     np.testing.assert_allclose(f.u, cert.saturated_gain(x0))
     assert math.isnan(f.kkt_residual) and math.isnan(f.cost)
-    assert set(PATHS) == {"screen", "active-set", "interior-point", "retry", "fallback"}
+    assert set(PATHS) == {"screen", "active-set", "interior-point", "retry", "fallback"} == {p.value for p in SolvePath}
 
 
 def test_paths_and_kkt_of_the_other_back_ends(certs, paper):

@@ -63,7 +63,8 @@ def test_active_set_rows_and_active_step_statistics(bench, capsys):
 
 def test_posterior_kkt_detects_a_non_optimal_point(bench, paper):
     """The NNLS-fitted KKT residual is small at an optimum and large at a point that is not one."""
-    from mpccert.mpc import TrackingMPC, controller_certificate
+    from mpccert.mpc import TrackingMPC
+    from mpccert.scenario import controller_certificate
     from mpccert.simulate import initial_error_at_rest
 
     cert = controller_certificate(paper, "d-mpc")
@@ -77,7 +78,8 @@ def test_posterior_kkt_detects_a_non_optimal_point(bench, paper):
 
 def test_casadi_formulation_matches_fast_path(bench, paper):
     pytest.importorskip("casadi")
-    from mpccert.mpc import TrackingMPC, controller_certificate
+    from mpccert.mpc import TrackingMPC
+    from mpccert.scenario import controller_certificate
 
     cert = controller_certificate(paper, "c-mpc")
     ref, _ = bench.reference_run(cert, paper, 6, "c-mpc")

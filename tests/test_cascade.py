@@ -46,7 +46,8 @@ from mpccert.cascade import (
     simulate_cascade,
 )
 from mpccert.errors import InvalidParameterError
-from mpccert.mpc import MPCStep, TrackingMPC, controller_certificate
+from mpccert.mpc import MPCStep, TrackingMPC
+from mpccert.scenario import controller_certificate
 from mpccert.quadrotor import QuadrotorParameters, RigidBodyState, skew, vee
 from mpccert.reference import FlatReference
 from mpccert.scenario import paper_scenario, parse_scenario

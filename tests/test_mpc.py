@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 
 import cvxpy as cp
 import numpy as np
@@ -39,7 +40,9 @@ from mpccert.certificate import Certificate
 from mpccert.constraints import input_set_bounds
 from mpccert.errors import DimensionError, InvalidParameterError, NonFiniteError
 from mpccert.layout import ACCELERATION, FILTER, INPUT_DIM, STATE_DIM
-from mpccert.mpc import CONTROLLERS, MPCStep, TrackingMPC, controller_certificate
+from mpccert.mpc import CONTROLLERS, MPCStep, TrackingMPC
+from mpccert.outcomes import CLARABEL_STATUS, CVXPY_STATUS, SolveAttempt, SolvePath, SolveStatus
+from mpccert.scenario import controller_certificate
 from mpccert.polytope import cube, dodecahedron
 from mpccert.simulate import initial_error_at_rest
 
@@ -554,47 +557,110 @@ def test_injected_iteration_limit_is_recorded_and_falls_back(backend, certs, pap
     assert s.x_pred.shape == (cert.horizon + 1, STATE_DIM) and np.all(np.isnan(s.x_pred))
     assert s.u_pred.shape == (cert.horizon, INPUT_DIM) and np.all(np.isnan(s.u_pred))
     assert math.isnan(s.cost)
-    if backend == "fast":
-        assert "MaxIterations" in s.raw_status
+    assert s.path is SolvePath.FALLBACK
+    # the retry (on by default) ran and hit the limit too; the first attempt decides the status
+    ipm = [a for a in s.attempts if a.path is not SolvePath.SCREEN]  # the fast back end screens first
+    assert [a.path for a in ipm] == [SolvePath.INTERIOR_POINT, SolvePath.RETRY] and s.retried
+    assert all(a.status is SolveStatus.MAX_ITERATIONS for a in ipm)
+    assert s.raw_status == ("MaxIterations" if backend == "fast" else "user_limit")
 
 
-@pytest.mark.parametrize(
-    "raw, status",
-    [
-        ("NumericalError", "solver_error"),
-        ("InsufficientProgress", "solver_error"),
-        ("PrimalInfeasible", "infeasible"),
-        ("DualInfeasible", "infeasible"),
-        ("infeasible_inaccurate", "infeasible"),
-        ("MaxTime", "max_iterations"),
-        ("MaxIterations", "max_iterations"),
-        ("user_limit", "max_iterations"),
-        ("solver_error: something broke", "solver_error"),
-    ],
-)
-@pytest.mark.parametrize("backend", ["fast", "cvxpy"])
-def test_injected_failure_status_is_recorded(backend, raw, status, fast, cvx, certs, monkeypatch):
-    mpc = (fast if backend == "fast" else cvx)["c-mpc"]
+class _FakeClarabelSolver:
+    """Stands in for ``clarabel.DefaultSolver``: returns one fixed status (a Clarabel name)."""
+
+    def __init__(self, raw: str, iterations: int, like):
+        self.sol = types.SimpleNamespace(status=raw, iterations=iterations, x=like.x, z=like.z)
+
+    def update(self, **kwargs):
+        pass
+
+    def solve(self):
+        return self.sol
+
+
+@pytest.mark.parametrize("raw", sorted(CLARABEL_STATUS) + ["SomeFutureStatus"])
+def test_every_clarabel_status_is_mapped_and_recorded(raw, certs):
+    """Each Clarabel status name reaches MPCStep through the table; only Solved applies the solution."""
     cert = certs["c-mpc"]
-    monkeypatch.setattr(mpc._problem, "solve", lambda x0, rho, scale: (raw, 7, None))
+    mpc = TrackingMPC(cert, screen=False, retry=False)
+    x = random_admissible(np.random.default_rng(1), cert, 1)[0][0]
+    good = mpc.step(x, 3)
+    real = mpc._problem.solver.solve()  # the last solution object, for its arrays
+    mpc._problem.solver = _FakeClarabelSolver(raw, 7, real)
+    s = mpc.step(x, 3)
+    expected = CLARABEL_STATUS.get(raw, SolveStatus.SOLVER_ERROR)
+    assert (s.status, s.raw_status, s.iterations) == (expected, raw, 7)
+    assert s.attempts == (SolveAttempt(SolvePath.INTERIOR_POINT, expected, raw, 7),)
+    if expected is SolveStatus.OPTIMAL:
+        assert s.optimal and not s.fallback and s.path is SolvePath.INTERIOR_POINT
+        np.testing.assert_allclose(s.u, good.u)
+    else:
+        assert s.fallback and s.path is SolvePath.FALLBACK and not s.optimal
+        np.testing.assert_array_equal(s.u, cert.saturated_gain(x))
+        assert math.isnan(s.cost) and np.all(np.isnan(s.x_pred)) and np.all(np.isnan(s.u_pred))
+
+
+@pytest.mark.parametrize("raw", sorted(CVXPY_STATUS) + ["some_future_status"])
+def test_every_cvxpy_status_is_mapped_and_recorded(raw, cvx, certs, monkeypatch):
+    mpc = cvx["c-mpc"]
+    cert = certs["c-mpc"]
+
+    def fake_solve(self, settings, path):
+        return SolveAttempt(path, CVXPY_STATUS.get(raw, SolveStatus.SOLVER_ERROR), raw, 7)
+
+    monkeypatch.setattr(type(mpc._problem), "_solve_once", fake_solve)
+    monkeypatch.setattr(mpc._problem, "retry", False)
     x = random_admissible(np.random.default_rng(1), cert, 1)[0][0]
     s = mpc.step(x, 3)
-    assert (s.status, s.raw_status, s.fallback, s.iterations) == (status, raw, True, 7)
-    np.testing.assert_array_equal(s.u, cert.saturated_gain(x))
-    assert math.isnan(s.cost) and np.all(np.isnan(s.x_pred)) and np.all(np.isnan(s.u_pred))
+    expected = CVXPY_STATUS.get(raw, SolveStatus.SOLVER_ERROR)
+    assert (s.status, s.raw_status, s.iterations) == (expected, raw, 7)
+    if expected is not SolveStatus.OPTIMAL:
+        assert s.fallback and s.path is SolvePath.FALLBACK
+        np.testing.assert_array_equal(s.u, cert.saturated_gain(x))
+
+
+def test_status_tables_cover_the_solvers_vocabularies():
+    """Every status Clarabel and cvxpy can report has an explicit row (none falls to the default)."""
+    import clarabel
+
+    names = {n for n in dir(clarabel.SolverStatus) if not n.startswith("_")}
+    assert set(CLARABEL_STATUS) == names
+    import cvxpy.settings as cps
+
+    assert {cps.OPTIMAL, cps.OPTIMAL_INACCURATE, cps.INFEASIBLE, cps.INFEASIBLE_INACCURATE, cps.UNBOUNDED,
+            cps.UNBOUNDED_INACCURATE, cps.INFEASIBLE_OR_UNBOUNDED, cps.USER_LIMIT, cps.SOLVER_ERROR} == set(CVXPY_STATUS)
+    assert [k for k, v in CLARABEL_STATUS.items() if v is SolveStatus.OPTIMAL] == ["Solved"]
+    assert [k for k, v in CVXPY_STATUS.items() if v is SolveStatus.OPTIMAL] == [cps.OPTIMAL]
+
+
+def test_retry_that_solves_is_recorded_as_the_retry_path(certs):
+    """The first attempt fails, the retry solves: path "retry", both attempts listed, the solution applied."""
+    cert = certs["c-mpc"]
+    mpc = TrackingMPC(cert, screen=False)
+    x = random_admissible(np.random.default_rng(5), cert, 1)[0][0]
+    good = mpc.step(x, 2)
+    mpc._problem.solver = _FakeClarabelSolver("InsufficientProgress", 30, mpc._problem.solver.solve())
+    s = mpc.step(x, 2)
+    assert s.optimal and not s.fallback and s.path is SolvePath.RETRY and s.retried
+    assert [(a.path, a.status) for a in s.attempts] == [
+        (SolvePath.INTERIOR_POINT, SolveStatus.SOLVER_ERROR), (SolvePath.RETRY, SolveStatus.OPTIMAL)]
+    assert s.raw_status == "Solved" and s.iterations == 30 + s.attempts[1].iterations
+    np.testing.assert_allclose(s.u, good.u, atol=1e-6)
 
 
 @pytest.mark.parametrize("raw", ["AlmostSolved", "optimal_inaccurate"])
-def test_inaccurate_solution_is_not_applied(raw, fast, certs, monkeypatch):
+def test_inaccurate_solution_is_not_applied(raw, fast, cvx, certs, monkeypatch):
     """An inaccurate solution (with a prediction) is recorded as such and the fallback is applied."""
-    mpc = fast["c-mpc"]
+    mpc = (fast if raw == "AlmostSolved" else cvx)["c-mpc"]
     cert = certs["c-mpc"]
     x = random_admissible(np.random.default_rng(2), cert, 1)[0][0]
     good = mpc.step(x, 0)
     assert good.optimal
-    monkeypatch.setattr(mpc._problem, "solve", lambda x0, rho, scale: (raw, 5, (good.x_pred, good.u_pred)))
+    attempt = SolveAttempt(SolvePath.INTERIOR_POINT, SolveStatus.OPTIMAL_INACCURATE, raw, 5)
+    monkeypatch.setattr(mpc._problem, "solve",
+                        lambda x0, rho, scale: ((attempt,), attempt, (good.x_pred, good.u_pred)))
     s = mpc.step(x, 0)
-    assert s.status == "inaccurate" and s.fallback and not s.optimal
+    assert s.status == "optimal_inaccurate" and s.fallback and not s.optimal and s.path is SolvePath.FALLBACK
     np.testing.assert_array_equal(s.u, cert.saturated_gain(x))
 
 
@@ -608,7 +674,8 @@ def test_cvxpy_solver_exception_is_recorded(cvx, certs, monkeypatch):
     monkeypatch.setattr(mpc._problem.problem, "solve", boom)
     x = random_admissible(np.random.default_rng(4), cert, 1)[0][0]
     s = mpc.step(x, 10)
-    assert s.status == "solver_error" and s.fallback and "injected failure" in s.raw_status
+    assert s.status == "solver_error" and s.fallback and s.raw_status == "solver_error"
+    assert all("injected failure" in a.detail for a in s.attempts) and len(s.attempts) == 2
     np.testing.assert_array_equal(s.u, cert.saturated_gain(x))
 
 
@@ -627,14 +694,20 @@ def test_fast_solver_exception_is_recorded(certs):
     mpc._problem._retry_solver = RaisingSolver()
     x = random_admissible(np.random.default_rng(4), cert, 1)[0][0]
     s = mpc.step(x, 10)
-    assert s.status == "solver_error" and s.fallback
+    assert s.status == "solver_error" and s.fallback and s.raw_status == "exception" and s.iterations == -1
+    assert [a.detail for a in s.attempts] == ["RuntimeError: injected Clarabel failure"] * 2
     np.testing.assert_array_equal(s.u, cert.saturated_gain(x))
 
 
 def test_mpcstep_optimal_property():
     nan_x, nan_u = np.full((2, 12), np.nan), np.full((1, 3), np.nan)
-    assert MPCStep(np.zeros(3), "optimal", "Solved", False, 0.0, 1, nan_x, nan_u, 0.0).optimal
-    assert not MPCStep(np.zeros(3), "inaccurate", "AlmostSolved", True, 0.0, 1, nan_x, nan_u, math.nan).optimal
+    ok = MPCStep(np.zeros(3), "optimal", "Solved", False, 0.0, 1, nan_x, nan_u, 0.0)
+    assert ok.optimal and ok.status is SolveStatus.OPTIMAL and ok.path is None and not ok.retried
+    assert not MPCStep(np.zeros(3), "optimal_inaccurate", "AlmostSolved", True, 0.0, 1, nan_x, nan_u, math.nan).optimal
+    with pytest.raises(InvalidParameterError, match="status must be one of"):
+        MPCStep(np.zeros(3), "inaccurate", "AlmostSolved", True, 0.0, 1, nan_x, nan_u, math.nan)
+    with pytest.raises(InvalidParameterError, match="path one of"):
+        MPCStep(np.zeros(3), "optimal", "Solved", False, 0.0, 1, nan_x, nan_u, 0.0, "unknown")
 
 
 # ================================================================= bad input
@@ -750,7 +823,7 @@ def test_screen_solution_is_the_interior_point_optimum(name, certs, fast, screen
     cert = certs[name]
     for x, k in _states_without_active_constraint(cert, 6, 11):
         a, b = screened[name].step(x, k), fast[name].step(x, k)
-        assert a.raw_status.startswith("Solved (no constraint active"), a.raw_status
+        assert a.path is SolvePath.SCREEN and a.raw_status == "solved", a.attempts
         assert a.optimal and b.optimal
         assert a.cost <= b.cost * (1 + 1e-9) + 1e-12  # at least as good as the interior-point solution
         assert a.cost == pytest.approx(b.cost, rel=1e-7)
@@ -786,10 +859,11 @@ def test_screen_declines_when_a_constraint_is_active(certs, screened, fast, pape
     """
     cert = certs["c-mpc"]
     x0 = initial_error_at_rest(paper.reference())
-    raw, _, sol = screened["c-mpc"]._screen.solve(x0, screened["c-mpc"].radii(0))
-    assert sol is None and raw == "screen: a constraint is active"
+    attempt, sol = screened["c-mpc"]._screen.solve(x0, screened["c-mpc"].radii(0))
+    assert sol is None and attempt.raw_status == "constraint_active" and attempt.path is SolvePath.SCREEN
     s = screened["c-mpc"].step(x0, 0)
-    assert s.optimal and not s.raw_status.startswith("Solved (no constraint")
+    assert s.optimal and s.path is SolvePath.INTERIOR_POINT
+    assert [a.path for a in s.attempts] == [SolvePath.SCREEN, SolvePath.INTERIOR_POINT]
     b = fast["c-mpc"].step(x0, 0)
     np.testing.assert_allclose(s.u, b.u, atol=1e-9)
 
@@ -797,4 +871,5 @@ def test_screen_declines_when_a_constraint_is_active(certs, screened, fast, pape
 def test_screen_can_be_switched_off(certs):
     mpc = TrackingMPC(certs["d-mpc"], screen=False)
     x, k = _states_without_active_constraint(certs["d-mpc"], 1, 3)[0]
-    assert not mpc.step(x, k).raw_status.startswith("Solved (no constraint")
+    s = mpc.step(x, k)
+    assert s.path is SolvePath.INTERIOR_POINT and [a.path for a in s.attempts] == [SolvePath.INTERIOR_POINT]

@@ -24,7 +24,8 @@ from scipy.integrate import solve_ivp
 
 from mpccert.errors import DimensionError, InvalidParameterError
 from mpccert.layout import ACCELERATION, POSITION, STATE_DIM, VELOCITY
-from mpccert.mpc import MPCStep, TrackingMPC, controller_certificate
+from mpccert.mpc import MPCStep, TrackingMPC
+from mpccert.scenario import controller_certificate
 from mpccert.simulate import SimulationResult, initial_error_at_rest, simulate_outer_loop
 
 pytestmark = pytest.mark.filterwarnings("ignore:Solution may be inaccurate:UserWarning")

@@ -24,16 +24,15 @@ full relative accuracy for small :math:`r`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import scipy.special
 
-from ._validation import as_float_array, as_scalar
+from ._validation import as_float_array
 from .errors import DimensionError, InvalidParameterError
+from .model import FilterCoefficients, discrete_coefficients
 
 __all__ = [
     "InputSetBounds",
@@ -48,13 +47,9 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 
 
-def coefficients(h_over_gamma: float) -> tuple[float, float, float, float]:
-    r""":math:`(\alpha, \beta, 1-\alpha, 1-\alpha-\beta)` for :math:`r = h/\gamma`, cancellation-free."""
-    r = as_scalar("h_over_gamma", h_over_gamma, positive=True)
-    alpha = math.exp(-r)
-    beta = r * alpha
-    one_a = -math.expm1(-r)
-    return alpha, beta, one_a, float(scipy.special.gammainc(2.0, r))  # 1 - e^{-r}(1 + r)
+def coefficients(h_over_gamma: float) -> FilterCoefficients:
+    r""":math:`(\alpha, \beta, 1-\alpha, 1-\alpha-\beta)` for :math:`r = h/\gamma`: :func:`mpccert.model.discrete_coefficients`."""
+    return discrete_coefficients(h_over_gamma)
 
 
 def _rows(F: Any) -> FloatArray:

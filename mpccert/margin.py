@@ -31,6 +31,7 @@ import numpy.typing as npt
 
 from ._validation import as_positive_int, as_scalar
 from .errors import InfeasibleReferenceError, InvalidParameterError
+from .model import hgamma_bound
 
 __all__ = ["ThrustMargin", "RhoEnclosure", "HGammaCondition", "HGammaGrid", "SupportsThrust", "hgamma_condition", "hgamma_grid"]
 
@@ -88,7 +89,7 @@ def hgamma_condition(rho_k: Any, h_over_gamma: float) -> HGammaCondition:
         raise InvalidParameterError(
             f"rho_k must be a sequence of at least two values; got shape {rho_k.shape}."
         )
-    bound = math.exp(-r) * (1.0 + r)
+    bound = hgamma_bound(r)
     ratios = rho_k[1:] / rho_k[:-1]
     worst = int(np.argmin(ratios))
     violations = np.flatnonzero(~(ratios > bound))
@@ -689,5 +690,5 @@ def hgamma_grid(
         m = ThrustMargin(reference, T_max, delta, float(h), duration=duration, horizon=horizon)
         min_ratio[i] = float(np.min(m.rho_k[1:] / m.rho_k[:-1]))
     r = hs[:, None] / gs[None, :]
-    bound = np.exp(-r) * (1.0 + r)
+    bound = hgamma_bound(r)
     return HGammaGrid(hs, gs, min_ratio, bound, min_ratio[:, None] - bound)

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -40,9 +40,81 @@ from ._validation import as_drag, as_float_array, as_scalar
 from .errors import DimensionError, InvalidParameterError
 from .layout import INPUT_DIM, STATE_DIM
 
-__all__ = ["OuterLoopModel", "filter_coefficients"]
+__all__ = ["OuterLoopModel", "FilterCoefficients", "filter_coefficients", "discrete_coefficients", "hgamma_bound"]
 
 FloatArray = npt.NDArray[np.float64]
+
+
+class FilterCoefficients(NamedTuple):
+    r"""The filter coefficients at one ratio :math:`r = h/\gamma` (eqs. ad dynamics, eta dynamics).
+
+    Attributes
+    ----------
+    alpha : float
+        :math:`\alpha = e^{-r}`.
+    beta : float
+        :math:`\beta = r e^{-r}`.
+    one_minus_alpha : float
+        :math:`1-\alpha`, as ``-expm1(-r)`` (no cancellation).
+    one_minus_alpha_beta : float
+        :math:`1-\alpha-\beta = 1 - e^{-r}(1+r) = P(2, r)`, as
+        ``scipy.special.gammainc(2, r)`` (no cancellation).
+    """
+
+    alpha: float
+    beta: float
+    one_minus_alpha: float
+    one_minus_alpha_beta: float
+
+
+def _coefficients(r: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The one home of alpha, beta, 1 - alpha and 1 - alpha - beta at ``r = tau / gamma`` (array)."""
+    alpha = np.exp(-r)
+    return alpha, r * alpha, -np.expm1(-r), scipy.special.gammainc(2.0, r)
+
+
+def discrete_coefficients(h_over_gamma: float) -> FilterCoefficients:
+    r""":math:`(\alpha, \beta, 1-\alpha, 1-\alpha-\beta)` of the discretised filter at :math:`r = h/\gamma`.
+
+    The same numbers as :func:`filter_coefficients` at :math:`\tau = h`.
+
+    Parameters
+    ----------
+    h_over_gamma : float
+        :math:`r = h/\gamma > 0`.
+
+    Examples
+    --------
+    >>> c = discrete_coefficients(0.5)
+    >>> bool(abs(c.alpha + c.beta + c.one_minus_alpha_beta - 1.0) < 1e-15)
+    True
+    """
+    r = as_scalar("h_over_gamma", h_over_gamma, positive=True)
+    return FilterCoefficients(*(float(v) for v in _coefficients(np.float64(r))))
+
+
+def hgamma_bound(h_over_gamma: Any) -> Any:
+    r"""The bound :math:`e^{-h/\gamma}(1+h/\gamma) = \alpha + \beta` of Theorem 2's h/γ condition.
+
+    The condition is :math:`\rho(k+1)/\rho(k) > e^{-h/\gamma}(1 + h/\gamma)`
+    for every :math:`k` (:func:`~mpccert.margin.hgamma_condition`).
+
+    Parameters
+    ----------
+    h_over_gamma : float or array_like
+        :math:`r = h/\gamma`, positive and finite.
+
+    Returns
+    -------
+    float or ndarray
+        A float for a scalar, else an array of the shape of ``h_over_gamma``.
+    """
+    r = np.asarray(h_over_gamma, dtype=np.float64)
+    if not (np.all(np.isfinite(r)) and np.all(r > 0)):
+        raise InvalidParameterError(f"h_over_gamma must be positive and finite; got {h_over_gamma!r}.")
+    alpha, beta, _, _ = _coefficients(r)
+    bound = alpha + beta
+    return float(bound) if bound.ndim == 0 else bound
 
 
 def filter_coefficients(tau: Any, gamma: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -74,9 +146,7 @@ def filter_coefficients(tau: Any, gamma: float) -> tuple[FloatArray, FloatArray,
         Arrays of the shape of ``tau``.
     """
     r = np.asarray(tau, dtype=np.float64) / gamma
-    alpha = np.exp(-r)
-    beta = r * alpha
-    one_minus = scipy.special.gammainc(2.0, r)
+    alpha, beta, _, one_minus = _coefficients(r)
     return alpha, beta, one_minus
 
 
@@ -104,6 +174,9 @@ class OuterLoopModel:
         The exact zero-order-hold discretisation (eq. DT system dynamics).
     alpha, beta : float
         :math:`e^{-h/\gamma}` and :math:`(h/\gamma)e^{-h/\gamma}`.
+    coefficients : FilterCoefficients
+        :math:`(\alpha, \beta, 1-\alpha, 1-\alpha-\beta)`
+        (:func:`discrete_coefficients`).
 
     Examples
     --------
@@ -122,6 +195,7 @@ class OuterLoopModel:
     B_d: FloatArray = field(init=False, repr=False)
     alpha: float = field(init=False)
     beta: float = field(init=False)
+    coefficients: FilterCoefficients = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         drag = as_drag(self.drag)
@@ -149,7 +223,7 @@ class OuterLoopModel:
         for arr in (A, B, A_d, B_d):
             arr.setflags(write=False)
 
-        r = h / gamma
+        coeff = discrete_coefficients(h / gamma)
         set_ = object.__setattr__
         set_(self, "drag", drag)
         set_(self, "gamma", gamma)
@@ -158,8 +232,9 @@ class OuterLoopModel:
         set_(self, "B", B)
         set_(self, "A_d", A_d)
         set_(self, "B_d", B_d)
-        set_(self, "alpha", math.exp(-r))
-        set_(self, "beta", r * math.exp(-r))
+        set_(self, "alpha", coeff.alpha)
+        set_(self, "beta", coeff.beta)
+        set_(self, "coefficients", coeff)
 
     @property
     def h_over_gamma(self) -> float:
@@ -169,12 +244,12 @@ class OuterLoopModel:
     @property
     def one_minus_alpha(self) -> float:
         r""":math:`1-\alpha`, computed without cancellation."""
-        return -math.expm1(-self.h / self.gamma)
+        return self.coefficients.one_minus_alpha
 
     @property
     def one_minus_alpha_beta(self) -> float:
         r""":math:`1-\alpha-\beta`, computed without cancellation."""
-        return float(scipy.special.gammainc(2.0, self.h / self.gamma))
+        return self.coefficients.one_minus_alpha_beta
 
     def step(self, x: Any, u: Any) -> FloatArray:
         """One sample of eq. (DT system dynamics): ``A_d @ x + B_d @ u``.

@@ -57,7 +57,7 @@ from .certificate import Certificate, certify
 from .constraints import input_set_bounds
 from .errors import InvalidParameterError
 from .margin import ThrustMargin
-from .model import OuterLoopModel
+from .model import OuterLoopModel, hgamma_bound
 from .polytope import Polytope, cube, dodecahedron, icosahedron, octahedron, sphere_polytope
 
 __all__ = [
@@ -144,7 +144,7 @@ def _hgamma_bound(h_over_gamma: float) -> float:
     r = float(h_over_gamma)
     if not (math.isfinite(r) and r > 0):
         raise InvalidParameterError(f"h_over_gamma must be a positive number; got {h_over_gamma!r}.")
-    return math.exp(-r) * (1.0 + r)
+    return hgamma_bound(r)
 
 
 @st.composite

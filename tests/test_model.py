@@ -27,7 +27,7 @@ from mpccert.errors import (
     MpcCertError,
     NonFiniteError,
 )
-from mpccert.model import OuterLoopModel, filter_coefficients
+from mpccert.model import OuterLoopModel, discrete_coefficients, filter_coefficients, hgamma_bound
 
 PAPER_DRAG = (0.26, 0.28, 0.42)
 PAPER = OuterLoopModel(drag=PAPER_DRAG, gamma=0.1, h=0.05)
@@ -544,3 +544,38 @@ def test_step_non_finite(base):
         PAPER.step(x, np.zeros(3))
     with pytest.raises(base, match=r"^u must be finite"):
         PAPER.step(np.zeros(12), [0.0, float("nan"), 0.0])
+
+
+# ------------------------------------------------- one home of alpha, beta and the h/gamma bound
+@settings(deadline=None, max_examples=50)
+@given(r=st.floats(1e-6, 40.0))
+def test_discrete_coefficients_are_the_filter_rows_of_A_d(r):
+    """alpha, beta, 1-alpha, 1-alpha-beta against mpmath and against the exact discretisation's filter rows."""
+    c = discrete_coefficients(r)
+    with mpmath.workdps(40):
+        rm = mpmath.mpf(r)
+        e = mpmath.exp(-rm)
+        exact = (e, rm * e, 1 - e, 1 - e * (1 + rm))
+    for got, want in zip(c, exact):
+        assert got == pytest.approx(float(want), rel=1e-13, abs=1e-300)
+    m = OuterLoopModel(drag=[0.3, 0.3, 0.3], gamma=1.0, h=r)
+    assert m.coefficients == c and (m.alpha, m.beta) == (c.alpha, c.beta)
+    assert (m.one_minus_alpha, m.one_minus_alpha_beta) == (c.one_minus_alpha, c.one_minus_alpha_beta)
+    # eta(k+1) = alpha eta + (1 - alpha) u: the filter block of A_d and B_d
+    np.testing.assert_allclose(np.diag(m.A_d[9:12, 9:12]), c.alpha, rtol=1e-12)
+    np.testing.assert_allclose(np.diag(m.B_d[9:12]), c.one_minus_alpha, rtol=1e-10)
+    np.testing.assert_allclose(np.diag(m.B_d[6:9]), c.one_minus_alpha_beta, rtol=1e-9, atol=1e-300)
+    a, b, rest = filter_coefficients(r, 1.0)
+    assert (float(a), float(b), float(rest)) == (c.alpha, c.beta, c.one_minus_alpha_beta)
+
+
+def test_hgamma_bound_is_alpha_plus_beta():
+    r = np.array([1e-3, 0.5, 2.0, 30.0])
+    np.testing.assert_allclose(hgamma_bound(r), np.exp(-r) * (1 + r), rtol=1e-15)
+    assert hgamma_bound(0.5) == pytest.approx(sum(discrete_coefficients(0.5)[:2]), rel=1e-15)
+    assert isinstance(hgamma_bound(0.5), float) and hgamma_bound(r).shape == r.shape
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(InvalidParameterError, match="h_over_gamma"):
+            hgamma_bound(bad)
+    with pytest.raises(InvalidParameterError, match="h_over_gamma"):
+        discrete_coefficients(0.0)

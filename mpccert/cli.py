@@ -208,20 +208,18 @@ def _simulation_table(results: Sequence[object]) -> str:
 def _cmd_simulate_cascade(args: argparse.Namespace, scenario: Scenario, names: list[str]) -> int:
     import numpy as np
 
-    from .cascade import InitialCondition, cascade_summary, paper_table, plot_cascade, simulate_cascade
+    from .cascade import InitialCondition, cascade_summary, paper_table, plot_cascade
     from .quadrotor import RigidBodyState
 
     initial = None
     if args.initial_error:
         e = np.array(_parse_initial_error(args.initial_error))
         ref = scenario.reference()
-        body = InitialCondition.from_scenario(scenario).body
+        body = scenario.initial_condition().body
         # p~ = p_bar - p, v~ = v_bar - v: the body starts at p_bar(0) - p~, v_bar(0) - v~
         body = RigidBodyState(ref.position(0.0)[0] - e[0:3], ref.velocity(0.0)[0] - e[3:6], body.R, body.omega)
         initial = InitialCondition(body, a_d=e[6:9], eta=e[9:12])
-    results = [
-        simulate_cascade(scenario, controller=name, x_initial=initial, backend=args.backend) for name in names
-    ]
+    results = [scenario.cascade(name, initial=initial, backend=args.backend) for name in names]
     summaries = [cascade_summary(r) for r in results]
     if args.json:
         print(json.dumps(summaries, indent=2))

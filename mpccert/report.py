@@ -268,7 +268,7 @@ def _cascade_blocks(scenario: Any, out_dir: Path, figures: list[Path]) -> list[B
         from . import cascade as _cascade
     except ImportError:  # pragma: no cover - the module ships with mpccert
         return [_Heading("Cascade"), _Para("The cascade simulation is not available in this installation.")]
-    results = [_cascade.simulate_cascade(scenario, controller=name) for name in ("c-mpc", "d-mpc", "baseline")]
+    results = [scenario.cascade(name) for name in ("c-mpc", "d-mpc", "baseline")]
     figures += list(_cascade.plot_cascade(results, out_dir))
     paper = _cascade.paper_table()
     rows = []

@@ -817,22 +817,15 @@ def evaluate_point(base: Scenario, point: SweepPoint, compute: Compute) -> dict[
         except Exception as exc:
             errors.append(("certificate", exc))
     if scenario is not None and compute.closed_loop:
-        from .mpc import TrackingMPC
-        from .simulate import initial_error_at_rest, simulate_outer_loop
-
         dist = PlantDisturbance(**point.disturbance) if point.disturbance is not None else None
         for name in compute.closed_loop:
             pre = f"{name}."
             try:
-                ref, margin = scenario.reference(), scenario.margin()
                 ccert = scenario.controller_certificate(name)
                 rec[f"{pre}certified"] = bool(ccert.holds)
                 rec[f"{pre}rho_star"] = _finite(ccert.rho_star)
-                sim = scenario.values["simulation"]
-                x0 = initial_error_at_rest(ref, sim["initial_position"])
-                x0[3:6] -= np.asarray(sim["initial_velocity"])
-                mpc = TrackingMPC(ccert, backend=compute.backend)
-                res = simulate_outer_loop(mpc, ref, margin, x0, controller=name, disturbance=dist)
+                # from [simulation]'s initial condition (docs/paper-notes.md, note 55)
+                res = scenario.simulate(name, backend=compute.backend, disturbance=dist)
                 T_max, delta = scenario["vehicle.T_max"], scenario["outer_loop.delta"]
                 rec.update(_closed_loop_metrics(res, pre, T_max, delta))
                 rec[f"{pre}violated_certified"] = bool(ccert.holds and not rec[f"{pre}constraints_kept"])
@@ -842,9 +835,7 @@ def evaluate_point(base: Scenario, point: SweepPoint, compute: Compute) -> dict[
                 continue
             if compute.cascade:
                 try:
-                    from .cascade import simulate_cascade
-
-                    cres = simulate_cascade(scenario, controller=name, backend=compute.backend)
+                    cres = scenario.cascade(name, backend=compute.backend)
                     rec.update(_closed_loop_metrics(cres, f"{pre}cascade.", T_max, delta))
                 except Exception as exc:
                     rec[f"{pre}cascade.error"] = _err(exc)

@@ -29,6 +29,7 @@ import math
 import types
 
 import cvxpy as cp
+import daqp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
@@ -172,16 +173,24 @@ def u_prime_bounds(cert: Certificate, X: np.ndarray, k: int, i: int):
 
 
 def point_of_u_prime(rng: np.random.Generator, F: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """A random convex combination of LP vertices of {lower <= F u <= upper}."""
-    A_ub = np.vstack([F, -F])
-    b_ub = np.concatenate([upper, -lower])
-    vertices = []
+    """A random convex combination of 4 boundary points of {lower <= F u <= upper}.
+
+    Each boundary point is the projection (DAQP, a QP solved exactly by its
+    active set) of a far point in a random direction: a vertex, an edge or a
+    face point of U'.  (HiGHS LP vertices served before; 80 LPs per sequence
+    made the test 10 times slower.)
+    """
+    scale = float(np.max(np.abs(np.concatenate([lower, upper]))))
+    points = []
     for _ in range(4):
-        res = linprog(rng.normal(size=3), A_ub=A_ub, b_ub=b_ub, bounds=[(None, None)] * 3, method="highs")
-        assert res.status == 0, f"U' is empty or the LP failed: {res.message}"
-        vertices.append(res.x)
-    w = rng.dirichlet(np.ones(len(vertices)))
-    return w @ np.array(vertices)
+        d = rng.normal(size=3)
+        far = 1e3 * scale * d / np.linalg.norm(d)
+        u, _, flag, _ = daqp.solve(np.eye(3), -far, np.array(F, dtype=float), np.array(upper, dtype=float),
+                                   np.array(lower, dtype=float), np.zeros(F.shape[0], dtype=np.int32))
+        assert flag == 1, f"U' is empty or DAQP failed (exit flag {flag})"
+        points.append(np.asarray(u))
+    w = rng.dirichlet(np.ones(len(points)))
+    return w @ np.array(points)
 
 
 def greedy_sequence(cert: Certificate, x0: np.ndarray, k: int, rng: np.random.Generator | None):
@@ -290,20 +299,22 @@ def test_backends_agree_on_optimal_cost(name, tolerances, certs, fast, cvx, fast
 )
 @pytest.mark.parametrize("tolerances", ["default", "tight"])
 def test_backends_agree_on_first_input_to_1e_6(tolerances, certs):
+    """The claim, over 30 seeded states per controller; the first state that breaks it ends the test.
+
+    (Stopping there gives the same verdict as the whole sample, in a
+    fraction of the time: the assertion holds only if no state breaks it.)
+    """
     opts = None if tolerances == "default" else TIGHT
-    worst = {}
     for name in NAMES:
         # fresh instances: the cvxpy back end depends on its history (test_step_does_not_depend_on_history)
         f = TrackingMPC(certs[name], solver_settings=opts)
         c = TrackingMPC(certs[name], backend="cvxpy", solver_settings=opts)
         rng = np.random.default_rng(20240601)
-        w = 0.0
         for x, k in random_admissible(rng, certs[name], 30):
             a, b = f.step(x, k), c.step(x, k)
             if a.optimal and b.optimal:
-                w = max(w, float(np.max(np.abs(a.u - b.u))))
-        worst[name] = w
-    assert max(worst.values()) <= 1e-6, f"worst |u_fast - u_cvxpy| per controller: {worst}"
+                gap = float(np.max(np.abs(a.u - b.u)))
+                assert gap <= 1e-6, f"{name}, k = {k}: |u_fast - u_cvxpy| = {gap:.2e}"
 
 
 def test_solver_settings_reach_clarabel_in_both_back_ends(certs, paper, fast, fast_tight, monkeypatch):

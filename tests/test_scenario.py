@@ -209,3 +209,90 @@ def test_the_paper_is_far_inside_the_caps():
 
     assert (25.0 + 20 * 0.05) / 0.05 < S.MAX_INTERVALS / 3
     assert 20 < S.MAX_HORIZON and 25 < S.MAX_SUBSTEPS
+
+
+# ------------------------------------------------------------------ the typed facade
+def test_facade_methods_return_library_objects(paper):
+    from mpccert.cascade import AttitudeGains, InitialCondition
+    from mpccert.certificate import Certificate
+
+    assert isinstance(paper.gains(), AttitudeGains) and paper.gains() is paper.gains()
+    ic = paper.initial_condition()
+    assert isinstance(ic, InitialCondition) and ic is paper.initial_condition()
+    np.testing.assert_array_equal(ic.body.p, paper["simulation.initial_position"])
+    np.testing.assert_array_equal(ic.a_d, 0.0)
+    np.testing.assert_allclose(np.diag(paper.gains().K_omega), 30.0 * np.diag(paper.vehicle().J))
+    c = paper.controller_certificate("baseline")
+    assert isinstance(c, Certificate) and c is paper.controller_certificate("baseline")
+    assert np.ptp(c.rho_k) == 0.0 and c.polytope.name == "cube"  # the constant radius min rho(t)
+    assert (paper.h, paper.duration, paper.substeps) == (0.05, 25.0, 25)
+
+
+def test_controller_certificate_rejects_bad_input(paper):
+    from mpccert.scenario import controller_certificate
+
+    with pytest.raises(InvalidParameterError, match="controller must be one of"):
+        paper.controller_certificate("e-mpc")
+    with pytest.raises(ScenarioError, match="unknown certificate override"):
+        paper.controller_certificate("c-mpc", kappa=0.3)
+    with pytest.raises(InvalidParameterError, match="scenario must be a Scenario"):
+        controller_certificate(paper.values, "c-mpc")
+    assert controller_certificate(paper, "d-mpc") is paper.controller_certificate("d-mpc")
+    assert paper.controller_certificate("d-mpc", kappa_fraction=0.4).kappa != paper.controller_certificate("d-mpc").kappa
+
+
+def test_simulate_starts_from_the_scenarios_initial_condition(paper):
+    """Scenario.simulate is simulate_outer_loop on the controller's certificate, from [simulation]'s start."""
+    from mpccert.mpc import TrackingMPC
+    from mpccert.simulate import initial_error_at_rest, simulate_outer_loop
+
+    r = paper.simulate("d-mpc", steps=3)
+    ref = paper.reference()
+    np.testing.assert_array_equal(r.x[0], initial_error_at_rest(ref))  # the defaults: at rest at the origin
+    direct = simulate_outer_loop(TrackingMPC(paper.controller_certificate("d-mpc")), ref, paper.margin(),
+                                 initial_error_at_rest(ref), steps=3, controller="d-mpc")
+    np.testing.assert_array_equal(r.x, direct.x)
+    assert r.controller == "d-mpc" and r.path and all(p is not None for p in r.path)
+    moved = paper.updated({"simulation.initial_position": [1.0, -2.0, 0.5], "simulation.initial_velocity": [0.0, 0.5, 0.0]})
+    m = moved.simulate("d-mpc", steps=2)
+    expected = initial_error_at_rest(ref, [1.0, -2.0, 0.5])
+    expected[3:6] -= [0.0, 0.5, 0.0]
+    np.testing.assert_allclose(m.x[0], expected, rtol=0, atol=1e-15)
+    x0 = np.zeros(12)
+    np.testing.assert_array_equal(paper.simulate("c-mpc", steps=1, x0=x0).x[0], x0)
+
+
+def test_cascade_method_is_run_cascade_on_the_scenarios_objects(paper):
+    from mpccert.cascade import simulate_cascade
+
+    a = paper.cascade("d-mpc", duration=0.1)
+    b = simulate_cascade(paper, controller="d-mpc", duration=0.1)
+    np.testing.assert_array_equal(a.p, b.p)
+    np.testing.assert_array_equal(a.outer.u, b.outer.u)
+    with pytest.raises(InvalidParameterError, match="whole number of samples"):
+        paper.cascade("d-mpc", duration=0.07)
+    with pytest.raises(InvalidParameterError, match="exceeds the scenario's duration"):
+        paper.steps_of(30.0)
+    with pytest.raises(InvalidParameterError, match="controller must be one of"):
+        paper.cascade("x-mpc")
+    assert paper.steps_of(1.0) == 20
+
+
+def test_only_the_scenario_reads_its_table_and_imports_are_at_the_top():
+    """mpc.py never reads the scenario's dict; scenario.py and mpc.py import at module level only."""
+    import ast
+
+    import mpccert
+
+    root = Path(mpccert.__file__).parent
+    assert ".values[" not in (root / "mpc.py").read_text(encoding="utf-8")
+    for name in ("scenario.py", "mpc.py", "outcomes.py"):
+        tree = ast.parse((root / name).read_text(encoding="utf-8"))
+        local = [
+            (node.name, sub.lineno)
+            for node in ast.walk(tree) if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+            for sub in ast.walk(node) if isinstance(sub, (ast.Import, ast.ImportFrom))
+        ]
+        # clarabel/cvxpy/daqp are optional at import time of the MPC (only built on use): allowed there
+        local = [(f, n) for f, n in local if name != "mpc.py" or f not in ("__init__", "_clarabel_settings", "_retry")]
+        assert not local, f"{name}: imports inside functions at {local}"

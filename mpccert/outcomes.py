@@ -27,7 +27,14 @@ __all__ = [
 ]
 
 
-class SolveStatus(str, enum.Enum):
+class _Word(str, enum.Enum):
+    """A ``str`` enum that prints as its value (``f"{status}"`` is ``"optimal"``)."""
+
+    def __str__(self) -> str:
+        return str(self.value)
+
+
+class SolveStatus(_Word):
     """What a solve ended with (the value is the JSON word).
 
     A ``str`` enum: ``SolveStatus.OPTIMAL == "optimal"`` holds, and
@@ -45,11 +52,8 @@ class SolveStatus(str, enum.Enum):
     SOLVER_ERROR = "solver_error"
     """Numerical trouble, an exception, or a status word not in the solver's table."""
 
-    def __str__(self) -> str:
-        return self.value
 
-
-class SolvePath(str, enum.Enum):
+class SolvePath(_Word):
     """Which path produced the input of an MPC step (the value of :attr:`MPCStep.path`)."""
 
     SCREEN = "screen"
@@ -62,9 +66,6 @@ class SolvePath(str, enum.Enum):
     """Clarabel's second attempt with shorter steps (``RETRY_MAX_STEP_FRACTION``)."""
     FALLBACK = "fallback"
     """:math:`\\mathrm{sat}(Kx_k)`: no path produced an optimal solution."""
-
-    def __str__(self) -> str:
-        return self.value
 
 
 @dataclass(frozen=True)

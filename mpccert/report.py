@@ -220,9 +220,12 @@ def build_blocks(
         tick("simulation")
         from .mpc import CONTROLLERS
         from .plots import plot_outer_loop
+        from .simulate import initial_error_at_rest
 
         results = [scenario.simulate(name) for name in CONTROLLERS]
         x0 = results[0].x[0]
+        start = ("From rest at the world origin" if np.array_equal(x0, initial_error_at_rest(scenario.reference()))
+                 else "From the scenario's [simulation] initial condition, filter at rest")
         figures += plot_outer_loop(results, out_dir)
         rows = []
         fails = []
@@ -237,7 +240,7 @@ def build_blocks(
                          f"{s['median_solve_ms']:.2f}", "yes" if ok else "NO"))
         blocks += [
             _Heading("Closed loop (outer loop)"),
-            _Para(f"From rest at the world origin (x0 = {np.array2string(x0, precision=3, separator=', ')}), "
+            _Para(f"{start} (x0 = {np.array2string(x0, precision=3, separator=', ')}), "
                   "25 s, exact inter-sample a_d(t) (Appendix A). Checks along each run: the optimal cost decreases by at "
                   "least the stage cost (Theorem 3), a_d(t) stays in the polytope and the ball between samples "
                   "(Lemma 1), the thrust stays in [δ, T_max], the error converges, every solve is optimal. "

@@ -14,7 +14,7 @@ The paper's case study is bundled: :func:`paper_scenario`, or
 :class:`Scenario` is the only reader of the schema: its methods build the
 library's objects from the table (:meth:`Scenario.model`,
 :meth:`Scenario.reference`, :meth:`Scenario.margin`,
-:meth:`Scenario.initial_condition`, :meth:`Scenario.gains`, ...) and run
+:meth:`Scenario.initial_condition`, :meth:`Scenario.attitude_gains`, ...) and run
 the flows a user runs (:meth:`Scenario.certify`,
 :meth:`Scenario.controller_certificate`, :meth:`Scenario.simulate`,
 :meth:`Scenario.cascade`); the modules below it take those objects, never
@@ -336,7 +336,7 @@ class Scenario:
                 f"{self.source}: reference: the body rate or the torque of the reference is not finite at "
                 f"t = {t_bad!r}. Change reference.position or reference.yaw."
             )
-        self.gains()
+        self.attitude_gains()
         self.initial_condition()
 
     def model(self) -> OuterLoopModel:
@@ -391,9 +391,8 @@ class Scenario:
         """The length of the run ``duration`` [s] (a whole number of samples)."""
         return float(self.values[""]["duration"])
 
-    @property
-    def substeps(self) -> int:
-        """RK4 steps per sample of the cascade run, ``simulation.substeps``."""
+    def rk4_substeps(self) -> int:
+        """``simulation.substeps``: RK4 steps per MPC sample of the cascade."""
         return int(self.values["simulation"]["substeps"])
 
     def steps_of(self, duration: float) -> int:
@@ -421,7 +420,7 @@ class Scenario:
             )
         return int(k)
 
-    def gains(self) -> AttitudeGains:
+    def attitude_gains(self) -> AttitudeGains:
         """The inner-loop gains of ``[inner_loop]``: :math:`K_\\omega`, :math:`K_R` as factors of ``J``, and ``k``."""
         inner = self.values["inner_loop"]
         return self._once(
@@ -587,7 +586,7 @@ class Scenario:
         max_turn : float, optional
             Refinement threshold of :func:`~mpccert.cascade.run_cascade` [rad].
         gains : AttitudeGains, optional
-            Default :meth:`gains`.
+            Default :meth:`attitude_gains`.
         backend : {"fast", "cvxpy", "active-set"}, optional
             MPC back end.
         solver_settings : mapping, optional
@@ -604,8 +603,8 @@ class Scenario:
         return run_cascade(
             mpc, self.reference(), self.margin(), self.vehicle(),
             self.initial_condition() if initial is None else initial,
-            gains=self.gains() if gains is None else gains, steps=steps,
-            substeps=self.substeps if substeps is None else substeps, max_turn=max_turn, controller=controller,
+            gains=self.attitude_gains() if gains is None else gains, steps=steps,
+            substeps=self.rk4_substeps() if substeps is None else substeps, max_turn=max_turn, controller=controller,
         )
 
 

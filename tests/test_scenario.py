@@ -216,16 +216,16 @@ def test_facade_methods_return_library_objects(paper):
     from mpccert.cascade import AttitudeGains, InitialCondition
     from mpccert.certificate import Certificate
 
-    assert isinstance(paper.gains(), AttitudeGains) and paper.gains() is paper.gains()
+    assert isinstance(paper.attitude_gains(), AttitudeGains) and paper.attitude_gains() is paper.attitude_gains()
     ic = paper.initial_condition()
     assert isinstance(ic, InitialCondition) and ic is paper.initial_condition()
     np.testing.assert_array_equal(ic.body.p, paper["simulation.initial_position"])
     np.testing.assert_array_equal(ic.a_d, 0.0)
-    np.testing.assert_allclose(np.diag(paper.gains().K_omega), 30.0 * np.diag(paper.vehicle().J))
+    np.testing.assert_allclose(np.diag(paper.attitude_gains().K_omega), 30.0 * np.diag(paper.vehicle().J))
     c = paper.controller_certificate("baseline")
     assert isinstance(c, Certificate) and c is paper.controller_certificate("baseline")
     assert np.ptp(c.rho_k) == 0.0 and c.polytope.name == "cube"  # the constant radius min rho(t)
-    assert (paper.h, paper.duration, paper.substeps) == (0.05, 25.0, 25)
+    assert (paper.h, paper.duration, paper.rk4_substeps()) == (0.05, 25.0, 25)
 
 
 def test_controller_certificate_rejects_bad_input(paper):

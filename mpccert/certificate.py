@@ -46,6 +46,8 @@ from .constraints import RhoStar, rho_star
 from .errors import CertificateError, InvalidParameterError, NotMarginallyStableError, UncontrollableError
 from .layout import INPUT_DIM, STATE_DIM, to_block
 from .margin import HGammaCondition, ThrustMargin, hgamma_condition
+from .notation import citation_labels, cite_text, display, pad, unicode_math, unit_of
+from .notation import width as text_width
 from .model import OuterLoopModel
 from .polytope import Polytope
 from .stability import (
@@ -80,7 +82,11 @@ class Check:
     name : str
         What is checked, in words.
     equation : str
-        Where it comes from in the paper (e.g. ``"eq. (kappa)"``).
+        Where it comes from in the paper, as the printed paper numbers it
+        (e.g. ``"eq. (5)"``).  A citation given by LaTeX label
+        (``"eq. (kappa)"``) is rewritten to the printed number on
+        construction (:func:`mpccert.notation.cite_text`); the labels stay
+        available as :attr:`equation_labels`.
     value, bound : float
         The two sides: the check is ``value <relation> bound``.
     relation : {"<", "<=", ">", ">="}
@@ -127,10 +133,23 @@ class Check:
     reason: str = ""
 
     def __post_init__(self) -> None:
+        # Citations by LaTeX label become the printed numbers (paper note 44).
+        object.__setattr__(self, "equation", cite_text(self.equation))
+        object.__setattr__(self, "name", cite_text(self.name))
         if not self.key:
             object.__setattr__(self, "key", _slug(self.name))
         if not self.status:
             object.__setattr__(self, "status", "holds" if self.holds else "fails")
+
+    @property
+    def equation_labels(self) -> tuple[str, ...]:
+        """The LaTeX labels of the equations :attr:`equation` cites (e.g. ``("h/gam cons",)``)."""
+        return citation_labels(self.equation)
+
+    @property
+    def display_name(self) -> str:
+        """:attr:`name` in the paper's Unicode notation, as text output prints it."""
+        return unicode_math(self.name)
 
     @staticmethod
     def compare(
@@ -157,11 +176,12 @@ class Check:
         return Check(name, equation, value, bound, relation, bool(holds), float(margin), key=key, tolerance=tolerance)
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict: key, name, equation, value, bound, relation, holds, margin, tolerance, status (and enclosure, reason in rigorous mode)."""
+        """A JSON-ready dict: key, name, equation (printed number), equation_labels (LaTeX labels), value, bound, relation, holds, margin, tolerance, status (and enclosure, reason in rigorous mode)."""
         d: dict[str, Any] = {
             "key": self.key,
             "name": self.name,
             "equation": self.equation,
+            "equation_labels": list(self.equation_labels),
             "value": _num(self.value),
             "bound": _num(self.bound),
             "relation": self.relation,
@@ -517,87 +537,120 @@ class Certificate:
         """:meth:`to_dict` as a JSON string."""
         return json.dumps(self.to_dict(), indent=indent)
 
-    def quantities(self) -> list[tuple[str, str, float]]:
-        """(symbol, paper equation, value) of every scalar quantity, in proof order."""
+    def quantity_rows(self) -> list[tuple[str, str, float, str, str]]:
+        """(key, symbol, value, unit, citation) of every scalar quantity, in proof order.
+
+        ``symbol`` is in the paper's Unicode notation, ``unit`` is ``""``
+        for a dimensionless number, ``"mixed"`` for a number built from
+        matrices on the mixed-unit state (paper note 61), and ``citation``
+        cites the printed paper (``"eq. (5)"``).
+        """
         b = self.bounds
-        return [
-            ("alpha = e^{-h/gamma}", "eq. (ad dynamics)", self.model.alpha),
-            ("beta = (h/gamma) e^{-h/gamma}", "eq. (ad dynamics)", self.model.beta),
-            ("cond(M_c)", "eq. (Mc)", self.mc.condition_number),
-            ("kappa_sup = 1/lambda_max(B_d' M_c B_d)", "eq. (kappa)", self.kappa_sup),
-            ("kappa", "eq. (kappa)", self.kappa),
-            ("rho(A_d + B_d K)", "eq. (Mq)", float(np.max(np.abs(np.linalg.eigvals(self.A_d + self.B_d @ self.K))))),
-            ("lambda_max(M_q)", "eq. (Mq)", float(_sym_eig(self.M_q)[-1])),
-            ("rho_min", "eq. (R star bound)", b.rho_min),
-            ("rho~+_min", "eq. (R star bound)", b.rho_tilde_plus_min),
-            ("rho-+_min", "eq. (R star bound)", b.rho_bar_plus_min),
-            ("rho*", "eq. (R*)", b.rho_star),
-            ("u_max = rho* x cube half-width", "Theorem 3", self.u_max),
-            ("L_u", "Theorem 3", self.L_u),
-            ("lambda", "eq. (lambda eq)", self.lam),
-            ("Theta", "eq. (theta)", self.theta),
-            ("h/gamma bound e^{-h/gamma}(1+h/gamma)", "eq. (h/gam cons)", self.hgamma.bound),
-            ("min_k rho(k+1)/rho(k)", "eq. (h/gam cons)", self.hgamma.min_ratio),
+        rows = [
+            ("alpha", "α = e^{−h/γ}", "eq. (ad dynamics)", self.model.alpha),
+            ("beta", "β = (h/γ) e^{−h/γ}", "eq. (ad dynamics)", self.model.beta),
+            ("mc_condition", "cond(M_c)", "eq. (Mc)", self.mc.condition_number),
+            ("kappa_sup", "κ_sup = 1/λ_max(B_dᵀ M_c B_d)", "eq. (kappa)", self.kappa_sup),
+            ("kappa", "κ", "eq. (kappa)", self.kappa),
+            ("closed_loop_radius", "ρ(A_d + B_d K) (spectral radius)", "eq. (Mq)",
+             float(np.max(np.abs(np.linalg.eigvals(self.A_d + self.B_d @ self.K))))),
+            ("mq_lambda_max", "λ_max(M_q)", "eq. (Mq)", float(_sym_eig(self.M_q)[-1])),
+            ("rho_min", "ρ_min", "eq. (R star bound)", b.rho_min),
+            ("rho_tilde_plus_min", "ρ̃⁺_min", "eq. (R star bound)", b.rho_tilde_plus_min),
+            ("rho_bar_plus_min", "ρ̄⁺_min", "eq. (R star bound)", b.rho_bar_plus_min),
+            ("rho_star", "ρ*", "eq. (R*)", b.rho_star),
+            ("u_max", "u_max = ρ* × cube half-width", "Theorem 3", self.u_max),
+            ("L_u", "L_u", "Theorem 3", self.L_u),
+            ("lambda", "λ", "eq. (lambda eq)", self.lam),
+            ("theta", "Θ", "eq. (theta)", self.theta),
+            ("hgamma_bound", "h/γ bound e^{−h/γ}(1+h/γ)", "eq. (h/gam cons)", self.hgamma.bound),
+            ("hgamma_min_ratio", "min_k ρ(k+1)/ρ(k)", "eq. (h/gam cons)", self.hgamma.min_ratio),
         ]
+        return [(k, sym, val, unit_of(k), cite_text(eq)) for k, sym, eq, val in rows]
+
+    def quantities(self) -> list[tuple[str, str, float]]:
+        """(symbol, paper citation, value) of every scalar quantity, in proof order (see :meth:`quantity_rows`)."""
+        return [(sym + (f" [{unit}]" if unit else ""), eq, val) for _, sym, val, unit, eq in self.quantity_rows()]
 
     def enclosures(self) -> list[tuple[str, str, tuple[float, float]]]:
-        """Rigorous mode: (quantity, paper equation, (lo, hi)) of the proved enclosures; empty in float mode."""
+        """Rigorous mode: (quantity, paper citation, (lo, hi)) of the proved enclosures; empty in float mode."""
         if not self.rigorous:
             return []
         p = self.proof
         return [
-            ("rho* on the imposed radii rho_lower(j)", "eq. (R*)", p.rho_star_imposed),
-            ("rho* of the true rho(j)", "eq. (R*)", p.rho_star_true),
-            ("kappa lambda_max(B_d' M_c_hat B_d)", "eq. (kappa)", p.kappa_lambda),
-            ("lambda (exact M_c_hat, M_q_hat)", "eq. (lambda eq)", p.lam),
-            ("Theta_min", "eq. (theta)", p.theta_min),
-            ("h/gamma margin min_k rho(k+1)/rho(k) - bound", "eq. (h/gam cons)", p.hgamma_margin),
-            ("||M_c - M_c_hat||_2", "eq. (Mc)", p.M_c_distance),
-            ("lambda_min(V'(M_c - A_d' M_c A_d)V)", "eq. (Mc)", p.stable_part),
-            ("spectral radius of A_d + B_d K", "eq. (Mq)", p.closed_loop_radius),
+            ("ρ* on the imposed radii ρ_lower(j) [m/s²]", cite_text("eq. (R*)"), p.rho_star_imposed),
+            ("ρ* of the true ρ(j) [m/s²]", cite_text("eq. (R*)"), p.rho_star_true),
+            ("κ λ_max(B_dᵀ M̂_c B_d)", cite_text("eq. (kappa)"), p.kappa_lambda),
+            ("λ (exact M̂_c, M̂_q) [mixed]", cite_text("eq. (lambda eq)"), p.lam),
+            ("Θ_min [mixed]", cite_text("eq. (theta)"), p.theta_min),
+            ("h/γ margin min_k ρ(k+1)/ρ(k) − bound", cite_text("eq. (h/gam cons)"), p.hgamma_margin),
+            ("‖M_c − M̂_c‖₂ [mixed]", cite_text("eq. (Mc)"), p.M_c_distance),
+            ("λ_min(Vᵀ(M_c − A_dᵀ M_c A_d)V) [mixed]", cite_text("eq. (Mc)"), p.stable_part),
+            ("spectral radius of A_d + B_d K", cite_text("eq. (Mq)"), p.closed_loop_radius),
         ]
 
-    def to_text(self) -> str:
-        """A readable plain-text table of the quantities and the checks."""
+    def to_text(self, *, margin: Any = None) -> str:
+        """A readable plain-text table of the quantities and the checks.
+
+        Symbols are in the paper's Unicode notation, every quantity has its
+        unit, citations use the printed paper's numbers, and every failing
+        check is followed by a repair hint (:func:`mpccert.repair.repair_hints`).
+
+        Parameters
+        ----------
+        margin : ThrustMargin, optional
+            The design's thrust margin; with it the hint of a failing h/γ
+            condition also names the sampling periods that repair it.
+        """
+        from .repair import repair_hints
+
         mode = ", rigorous (ball arithmetic)" if self.rigorous else ""
         lines = [
             f"mpccert certificate: polytope {self.polytope.name}, M_c by {self.mc.method}, "
-            f"h = {self.model.h:g} s, gamma = {self.model.gamma:g} s, N = {self.horizon}{mode}",
+            f"h = {self.model.h:g} s, γ = {self.model.gamma:g} s, N = {self.horizon}{mode}",
+            "Units: ρ, u_max in m/s² (mass-normalised thrust); [mixed]: built from matrices on the state "
+            "x = [p̃ ṽ a_d η] (m, m/s, m/s², m/s²), no single unit; no unit: dimensionless.",
             "",
             "Quantities",
         ]
-        width = max(len(q[0]) for q in self.quantities())
-        for sym, eq, val in self.quantities():
-            lines.append(f"  {sym:<{width}}  {val:>14.6g}   {eq}")
+        rows = self.quantity_rows()
+        w = max(text_width(r[1]) for r in rows)
+        for _, sym, val, unit, eq in rows:
+            lines.append(f"  {pad(sym, w)}  {val:>14.6g} {unit:<6}  {eq}")
         lines.append(
-            f"  {'h/gamma worst k':<{width}}  {self.hgamma.worst_k:>14d}   "
+            f"  {pad('h/γ worst k', w)}  {self.hgamma.worst_k:>14d} {'':<6}  "
             f"t = {self.hgamma.worst_k * self.model.h:g} s"
         )
         if self.rigorous:
             lines += ["", "Proved enclosures"]
-            ew = max(len(e[0]) for e in self.enclosures())
+            ew = max(text_width(e[0]) for e in self.enclosures())
             for sym, eq, (lo, hi) in self.enclosures():
-                lines.append(f"  {sym:<{ew}}  [{lo:.12g}, {hi:.12g}]   {eq}")
-        lines += ["", "Checks"]
-        nw = max(len(c.name) for c in self.checks)
-        for c in self.checks:
+                lines.append(f"  {pad(sym, ew)}  [{lo:.12g}, {hi:.12g}]   {eq}")
+        lines += ["", "Checks (value relation bound [unit]; margin = signed distance to the bound, > 0 holds)"]
+        names = [c.display_name for c in self.checks]
+        nw = max(text_width(n) for n in names)
+        hints = repair_hints(self, margin)
+        for c, name in zip(self.checks, names):
             mark = {"holds": "ok  ", "fails": "FAIL", "proved": "proved   ", "refuted": "REFUTED  ",
                     "undecided": "UNDECIDED"}[c.status]
             value = f"{c.value:>12.6g}" if math.isfinite(c.value) else f"{'undefined':>12}"
             if c.enclosure is not None:
                 lo, hi = c.enclosure
-                margin = f"in [{lo:.4g}, {hi:.4g}]"
+                margin_s = f"in [{lo:.4g}, {hi:.4g}]"
             else:
-                margin = f"{c.margin:>11.4g}" if math.isfinite(c.margin) else f"{'n/a':>11}"
+                margin_s = f"{c.margin:>11.4g}" if math.isfinite(c.margin) else f"{'n/a':>11}"
             tol_s = f" (tolerance {c.tolerance:g})" if c.tolerance else ""
+            unit = unit_of(c.key)
             lines.append(
-                f"  {mark} {c.name:<{nw}}  {value} {c.relation:>2} {c.bound:<12.6g}"
-                f" margin {margin}{tol_s}   {c.equation}"
+                f"  {mark} {pad(name, nw)}  {value} {_REL[c.relation]:>1} {c.bound:<12.6g} {unit:<6}"
+                f" margin {margin_s}{tol_s}   {c.equation}"
             )
             if c.enclosure is not None and c.status != "proved":
-                lines.append(f"      {c.status}: {c.reason}")
+                lines.append(f"      {c.status}: {display(c.reason)}")
+            if c.key in hints:
+                lines.append(f"      repair: {hints[c.key]}")
         if not math.isfinite(self.lam):
-            lines.append("  (L_u and lambda are undefined because rho* <= 0: repair the h/gamma condition first.)")
+            lines.append("  (L_u and λ are undefined because ρ* ≤ 0: repair the h/γ condition first.)")
         bad = self.failed
         if self.rigorous:
             if not bad:
@@ -605,38 +658,42 @@ class Certificate:
             else:
                 n_ref = sum(c.status == "refuted" for c in bad)
                 lines += ["", f"{len(bad)} check(s) NOT PROVED ({n_ref} refuted, {len(bad) - n_ref} undecided):"]
-                lines += [f"  {c.key}: {c.status}: {c.reason}" for c in bad]
+                lines += [f"  {c.key}: {c.status}: {display(c.reason)}" for c in bad]
         else:
             lines += ["", "All checks hold." if not bad else f"{len(bad)} check(s) FAIL."]
-            lines.append("(Floating-point checks within the stated tolerances, rho(j) sampled: estimated, not "
+            lines.append("(Floating-point checks within the stated tolerances, ρ(j) sampled: estimated, not "
                          "proved; --rigorous proves them in ball arithmetic.)")
         return "\n".join(lines)
 
     def to_markdown(self) -> str:
-        """The quantities and checks as Markdown tables."""
+        """The quantities and checks as Markdown tables (Unicode notation, units, printed citations)."""
         mode = ", rigorous" if self.rigorous else ""
         out = [
             f"# Certificate ({self.polytope.name}, M_c by {self.mc.method}{mode})",
             "",
-            "| quantity | value | paper |",
-            "|---|---:|---|",
+            "| quantity | value | unit | paper |",
+            "|---|---:|---|---|",
         ]
-        out += [f"| {s} | {v:.6g} | {e} |" for s, e, v in self.quantities()]
+        out += [f"| {s} | {v:.6g} | {u} | {e} |" for _, s, v, u, e in self.quantity_rows()]
         if self.rigorous:
             out += ["", "| proved enclosure | lo | hi | paper |", "|---|---:|---:|---|"]
             out += [f"| {s} | {lo:.12g} | {hi:.12g} | {e} |" for s, e, (lo, hi) in self.enclosures()]
-        out += ["", "| check | value | relation | bound | margin | tolerance | status | paper |",
-                "|---|---:|:---:|---:|---:|---:|:---:|---|"]
+        out += ["", "| check | value | relation | bound | unit | margin | tolerance | status | paper |",
+                "|---|---:|:---:|---:|---|---:|---:|:---:|---|"]
         for c in self.checks:
             margin = f"[{c.enclosure[0]:.4g}, {c.enclosure[1]:.4g}]" if c.enclosure is not None else f"{c.margin:.4g}"
             status = c.status if c.holds else f"**{c.status}**"
             if c.enclosure is not None and not c.holds:
-                status += f" ({c.reason})"
+                status += f" ({display(c.reason)})"
             out.append(
-                f"| {c.name} | {c.value:.6g} | {c.relation} | {c.bound:.6g} | {margin} | "
+                f"| {c.display_name} | {c.value:.6g} | {_REL[c.relation]} | {c.bound:.6g} | {unit_of(c.key)} | {margin} | "
                 f"{c.tolerance:g} | {status} | {c.equation} |"
             )
         return "\n".join(out) + "\n"
+
+
+#: Relations as text output prints them.
+_REL = {"<": "<", "<=": "≤", ">": ">", ">=": "≥"}
 
 
 def _evaluate_checks(c: Certificate) -> tuple[Check, ...]:

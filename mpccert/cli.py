@@ -28,12 +28,14 @@ import warnings
 from typing import Any, Callable, Sequence
 
 from .certificate import Check
+from .notation import describe_initial_error
 from .errors import MpcCertError, SolverError
 from .scenario import BUNDLED, Scenario, load_scenario, paper_scenario
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_CHECK_FAILED", "EXIT_BAD_INPUT", "EXIT_INTERNAL_ERROR"]
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL_ERROR = 0, 1, 2, 3
+_REL = {"<": "<", "<=": "≤", ">": ">", ">=": "≥"}
 _MAX_MESSAGE = 600
 #: Cap of ``report --examples`` (hypothesis cases per claim of the audit section).
 MAX_REPORT_EXAMPLES = 5000
@@ -83,7 +85,7 @@ def _cmd_certify(args: argparse.Namespace) -> int:
         print(json.dumps(data, indent=2))
     else:
         print(f"scenario: {scenario.name} ({scenario.source})")
-        print(cert.to_text())
+        print(cert.to_text(margin=scenario.margin()))
     return EXIT_OK if cert.holds else EXIT_CHECK_FAILED
 
 
@@ -106,11 +108,11 @@ def _cmd_polytopes(args: argparse.Namespace) -> int:
         if scenario is not None:
             rs = scenario_rho_star(scenario)
             print(f"scenario: {scenario.name} ({scenario.source})")
-            print(f"rho* = {rs.rho_star:.6g} m/s^2 (Lemma 4, binding: {rs.binding}); u_max = rho* x cube half-width")
+            print(f"ρ* = {rs.rho_star:.6g} m/s² (Lemma 4, binding: {rs.binding}); u_max = ρ* × cube half-width [m/s²]")
         w = max(len("name"), *(len(r.name) for r in table))
         header = f"{'name':<{w}} {'facets':>6} {'rows':>5} {'inradius':>9} {'vol. frac.':>10} {'cube half-w.':>12}"
         if scenario is not None:
-            header += f" {'u_max [m/s^2]':>13}"
+            header += f" {'u_max [m/s²]':>13}"
         print(header)
         print("-" * len(header))
         for r in table:
@@ -121,8 +123,9 @@ def _cmd_polytopes(args: argparse.Namespace) -> int:
             if r.u_max is not None:
                 line += f" {r.u_max:>13.4f}"
             print(line)
-        print("rows: two-sided linear rows of U'_{i|k} per prediction step (N x rows over the horizon);")
-        print("cube half-width: largest axis-aligned cube in the unit polytope (at most 1/sqrt(3) = 0.5774).")
+        print("rows: two-sided linear rows of U'_{i|k} per prediction step (N × rows over the horizon);")
+        print("inradius, cube half-width: of the unit-circumradius polytope (dimensionless; times ρ they are in m/s²);")
+        print("cube half-width: largest axis-aligned cube in the unit polytope (at most 1/√3 = 0.5774).")
     if args.plot is not None:
         shown = {"cube", "octahedron", "dodecahedron", "icosahedron", "sphere-fibonacci-42", "geodesic-2"}
         chosen = [P for P in polytopes if P.name.replace("-best-cube", "") in shown]
@@ -143,7 +146,7 @@ def _write_figures(args: argparse.Namespace, write: Callable[[], Sequence[object
 def _print_failed_checks(label: str, checks: Sequence[Check]) -> None:
     for c in checks:
         if not c.holds:
-            print(f"  {label}: FAIL {c.name}: {c.value:.6g} {c.relation} {c.bound:.6g} ({c.equation})")
+            print(f"  {label}: FAIL {c.display_name}: {c.value:.6g} {_REL[c.relation]} {c.bound:.6g} ({c.equation})")
 
 
 def _parse_initial_error(text: str) -> list[float]:
@@ -181,7 +184,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(json.dumps([r.summary() for r in results], indent=2))
     else:
         print(f"scenario: {scenario.name} ({scenario.source}); outer loop, back end {args.backend}")
-        print(f"initial error x0 = {np.array2string(x0, precision=3, separator=', ')}")
+        print(f"initial error: {describe_initial_error(x0)}")
         print(_simulation_table(results))
         for r in results:
             _print_failed_checks(r.controller, r.checks())
@@ -196,19 +199,30 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _simulation_table(results: Sequence[object]) -> str:
+    """The outer-loop table: margins with the allowance their checks grant, and the verdict of each."""
     head = (f"{'controller':<10} {'rmse x':>7} {'rmse y':>7} {'rmse z':>7} {'comb.':>7} "
-            f"{'poly. m.':>9} {'ball m.':>8} {'T min':>6} {'T max':>6} {'fallb.':>6} {'inacc.':>6} {'med. ms':>7} {'wall s':>6}")
+            f"{'polytope margin':>20} {'ball margin':>20} {'T min':>6} {'T max':>6} {'fallb.':>6} {'inacc.':>6} "
+            f"{'med. ms':>7} {'wall s':>6}")
     lines = [head, "-" * len(head)]
     for r in results:
         s = r.summary()  # type: ignore[attr-defined]
+        checks = {c.key: c for c in r.checks()}  # type: ignore[attr-defined]
+
+        def cell(key: str, value: float) -> str:
+            c = checks[key]
+            return f"{value:.3g} ≥ -{c.tolerance:g} {'ok' if c.holds else 'FAIL'}"
+
         lines.append(
             f"{s['controller']:<10} {s['rmse'][0]:>7.3f} {s['rmse'][1]:>7.3f} {s['rmse'][2]:>7.3f} "
-            f"{s['rmse_combined']:>7.3f} {s['min_polytope_margin']:>9.3g} {s['min_ball_margin']:>8.3g} "
+            f"{s['rmse_combined']:>7.3f} {cell('polytope_inter_sample', s['min_polytope_margin']):>20} "
+            f"{cell('ball_inter_sample', s['min_ball_margin']):>20} "
             f"{s['min_thrust']:>6.2f} {s['max_thrust']:>6.2f} {s['fallbacks']:>6d} {s['inaccurate']:>6d} "
             f"{s['median_solve_ms']:>7.2f} {s['wall_s']:>6.2f}"
         )
-    lines.append("rmse [m] over the samples; margins [m/s²] = min over t (inter-sample) of radius - gauge(a_d) "
-                 "(polytope) and rho(t) - ||a_d|| (ball); thrust [m/s²].")
+    lines.append("rmse [m] over the samples; margins [m/s²] = min over t (inter-sample) of radius − gauge(a_d) "
+                 "(polytope, Lemma 1) and ρ(t) − ‖a_d‖ (ball, eq. (23)); a margin holds when it is ≥ minus the "
+                 "allowance shown (the solver's round-off), and only within it; T = thrust [m/s²]; "
+                 "fallb., inacc.: steps [count]; med. ms: median solve time [ms]; wall s: run time [s].")
     return "\n".join(lines)
 
 
@@ -249,7 +263,8 @@ def _cmd_simulate_cascade(args: argparse.Namespace, scenario: Scenario, names: l
                 f"{sm['fallbacks']:>6d} {sm['median_solve_ms']:>7.2f} {ref.get('avg_time_ms', float('nan')):>8.2f} "
                 f"{sm['wall_s']:>6.2f}"
             )
-        print("att. err.: largest attitude-error angle over the last second [rad]; paper columns: its table "
+        print("RMSE [m]; T = thrust [m/s²]; att. err.: largest attitude-error angle over the last second [rad]; "
+              "med. ms, paper ms: solve time [ms]; wall s: run time [s]; paper columns: its table "
               "(its initial condition is not stated; ours is in docs/cascade.md).")
         for r, sm in zip(results, summaries):
             _print_failed_checks(sm["controller"], r.checks())

@@ -11,7 +11,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["figure", "plot_outer_loop"]
+__all__ = ["figure", "plot_outer_loop", "plot_thrust_margin"]
 
 _COLORS = {"c-mpc": "tab:blue", "d-mpc": "tab:red", "baseline": "tab:green"}
 
@@ -97,3 +97,49 @@ def plot_outer_loop(results: Sequence[Any], out_dir: str | Path, *, dpi: int = 1
     paths.append(out / "rho_imposed.png")
     fig.savefig(paths[-1], dpi=dpi)
     return paths
+
+
+def plot_thrust_margin(margin: Any, cert: Any, path: str | Path, *, dpi: int = 120) -> Path:
+    r"""Write ρ(t) with its sampled interval minima ρ(k) and the worst k of the h/γ condition.
+
+    The figure of the report's first screen: ρ(t) (eq. (24)) on a fine
+    grid, the sampled ρ(k) = min over [t_k, t_{k+1}] (eq. (28)) as steps
+    and dots, ρ* (Lemma 4) as a dashed line, and the pair ρ(k*), ρ(k*+1)
+    at the worst k* of the h/γ condition (eq. (38)) marked in red.
+
+    Parameters
+    ----------
+    margin : ThrustMargin
+    cert : Certificate
+        Certificate of the same design (its ``rho_k``, ``rho_star``, ``hgamma``).
+    path : path
+        The PNG file to write (its directory must exist).
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    h = cert.model.h
+    rho_k = np.asarray(cert.rho_k)
+    n = rho_k.size
+    t = np.linspace(0.0, n * h, 20 * n + 1)
+    tk = h * np.arange(n)
+    k = int(cert.hgamma.worst_k)
+    fig = figure((7.5, 3.2))
+    ax = fig.subplots()
+    ax.plot(t, margin.rho(t), "k-", lw=1.0, label="ρ(t), eq. (24)")
+    ax.step(h * np.arange(n + 1), np.r_[rho_k, rho_k[-1]], where="post", color="tab:blue", lw=0.8,
+            label="ρ(k) = min over [t_k, t_k+1], eq. (28)")
+    ax.plot(tk, rho_k, ".", color="tab:blue", ms=2.5)
+    ax.axhline(cert.rho_star, color="tab:red", ls="--", lw=1.0, label=f"ρ* = {cert.rho_star:.4g} m/s² (Lemma 4)")
+    ax.plot(tk[k:k + 2], rho_k[k:k + 2], "o", color="tab:red", ms=5,
+            label=f"worst k = {k} (t = {k * h:g} s): ρ(k+1)/ρ(k) = {cert.hgamma.min_ratio:.4g}, eq. (38)")
+    ax.axvline(margin.steps * h, color="0.5", ls=":", lw=1.0, label="end of run (horizon beyond)")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("ρ [m/s²]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.suptitle("Thrust margin ρ(t), its sampled minima ρ(k) and the worst k of the h/γ condition", fontsize=10)
+    fig.savefig(path, dpi=dpi)
+    return path

@@ -259,7 +259,7 @@ def test_to_dict_has_required_keys_and_is_json(paper_certificate):
 def test_text_and_markdown_list_every_check(paper_certificate):
     text, md = paper_certificate.to_text(), paper_certificate.to_markdown()
     for c in paper_certificate.checks:
-        assert c.name in text and c.name in md
+        assert c.display_name in text and c.display_name in md
     assert "All checks hold." in text
 
 
@@ -331,3 +331,121 @@ def test_closed_loop_margins_are_signed_distances_with_the_allowance_apart(paper
     # demanding clearance (a negative allowance) on an active constraint fails, as a distance would say
     strict = {c.key: c for c in r.checks(constraint_tol=-1e-3)}["polytope_inter_sample"]
     assert strict.holds == (r.min_polytope_margin >= 1e-3)
+
+
+# ------------------------------------------------------- the reader's view
+from notation_helpers import assert_cites_printed_numbers, latex_label_citations  # noqa: E402
+
+from mpccert.citations import EQUATION_NUMBERS  # noqa: E402
+from mpccert.notation import UNITS, cite_text, citation_labels, describe_initial_error, unicode_math  # noqa: E402
+
+
+def test_label_detector_can_fail():
+    assert latex_label_citations("see eq. (h/gam cons), Theorem 2") == ["eq. (h/gam cons)", "(h/gam cons)"]
+    assert latex_label_citations("eqs. (R(t)), (R(k))")
+    assert latex_label_citations("eqs. (24), (28) and eq. (10d)") == []
+
+
+def test_text_and_markdown_cite_the_printed_paper(paper_certificate):
+    for text in (paper_certificate.to_text(), paper_certificate.to_markdown()):
+        assert_cites_printed_numbers(text)
+        assert f"eq. ({EQUATION_NUMBERS['h/gam cons']}), Theorem 2" in text
+    for c in paper_certificate.checks:
+        assert_cites_printed_numbers(c.equation + " " + c.name)
+
+
+def test_json_keeps_the_labels_as_a_secondary_key(paper_certificate):
+    d = {c["key"]: c for c in paper_certificate.to_dict()["checks"]}
+    assert d["hgamma"]["equation"] == f"eq. ({EQUATION_NUMBERS['h/gam cons']}), Theorem 2"
+    assert d["hgamma"]["equation_labels"] == ["h/gam cons"]
+    assert d["reference_feasible"]["equation_labels"] == ["R(t)", "R(k)"]
+    assert d["controllable"]["equation_labels"] == []
+    for c in d.values():
+        assert all(k.isascii() for k in c)
+        assert [cite_text(f"eq. ({lab})") for lab in c["equation_labels"]] == \
+            [f"eq. ({EQUATION_NUMBERS[lab]})" for lab in c["equation_labels"]]
+
+
+def test_a_check_built_with_a_label_is_stored_with_the_printed_number():
+    c = Check.compare("rho* > 0", "Lemma 4, eqs. (R*), (R star bound)", 1.0, ">", 0.0)
+    assert c.equation == f"Lemma 4, eqs. ({EQUATION_NUMBERS['R*']}), ({EQUATION_NUMBERS['R star bound']})"
+    assert c.equation_labels == ("R*", "R star bound")
+    assert citation_labels("eq. (5)") == ("kappa",)
+    assert cite_text("eq. (not a label)") == "eq. (not a label)"
+
+
+def test_text_output_is_in_unicode_with_units(paper_certificate):
+    text = paper_certificate.to_text()
+    for ascii_form in ("rho~+_min", "e^{-h/gamma}", "kappa", "lambda", "Theta", "gamma =", "<=", ">="):
+        assert ascii_form not in text, ascii_form
+    for symbol in ("ρ̃⁺_min", "e^{−h/γ}", "ρ*", "κ", "λ", "Θ", "≤"):
+        assert symbol in text, symbol
+    keys = [r[0] for r in paper_certificate.quantity_rows()]
+    assert set(keys) <= set(UNITS) and {c.key for c in paper_certificate.checks} <= set(UNITS)
+    rho_line = next(ln for ln in text.splitlines() if ln.strip().startswith("ρ*"))
+    assert "m/s²" in rho_line and f"eq. ({EQUATION_NUMBERS['R*']})" in rho_line
+    assert unicode_math("||a_d(t)|| <= rho(t)") == "‖a_d(t)‖ ≤ ρ(t)"
+    assert unicode_math("saturation cube inside U''") == "saturation cube inside U''"
+
+
+def test_initial_error_in_words():
+    text = describe_initial_error([2, 0, -10, -0.0, 8, 4, 0, 0, 0, 0, 0, 0])
+    assert "-0" not in text and "−0" not in text
+    assert "p̃(0) = p̄(0) − p(0) = (2, 0, −10) m" in text and "(0, 8, 4) m/s" in text
+    assert text.count("m/s²") == 2
+    with pytest.raises(ValueError, match="12 entries"):
+        describe_initial_error([1, 2])
+
+
+# ---------------------------------------------------------- repair hints
+@pytest.fixture(scope="module")
+def failing_design():
+    """The fast circle of examples/repair_hgamma.py with gamma = 0.2 s: the h/gamma condition fails."""
+    drag = (0.26, 0.28, 0.42)
+    ref = mpccert.FlatReference(["2*cos(4.4*t)", "2*sin(4.4*t)", "-10 + 2*sin(2*t)"], "0.2*t", drag=drag)
+    Q = per_axis_to_block(np.diag([100, 1, 1, 1, 100, 1, 1, 1, 80, 1, 1, 1]))
+    R = np.diag([0.01, 0.01, 0.1])
+
+    def build(h, gamma):
+        m = mpccert.ThrustMargin(ref, 45.21, 1.0, h, duration=10.0, horizon=20)
+        return m, certify(OuterLoopModel(drag=drag, gamma=gamma, h=h), m, dodecahedron(), Q, R, 20)
+
+    return build
+
+
+def test_failing_hgamma_names_the_gamma_that_repairs_it(failing_design):
+    import re
+
+    from mpccert.repair import gamma_repair
+
+    margin, cert = failing_design(0.05, 0.2)
+    assert not cert.check("hgamma").holds
+    text = cert.to_text()
+    line = next(ln for ln in text.splitlines() if "repair: h/γ condition fails" in ln)
+    assert f"k = {cert.hgamma.worst_k}" in line and "examples/repair_hgamma.py" in line
+    g = float(re.search(r"decrease γ below ([0-9.]+) s", line).group(1))
+    exact = gamma_repair(cert.hgamma.min_ratio, 0.05)
+    assert g == pytest.approx(exact, rel=1e-3)
+    # the value repairs it, and just above it does not (exact in gamma at fixed h)
+    assert failing_design(0.05, exact * (1 - 1e-3))[1].check("hgamma").holds
+    assert not failing_design(0.05, exact * (1 + 1e-3))[1].check("hgamma").holds
+    assert "repair: " in text.split("ρ* > 0")[1]          # the follow-on failures carry hints too
+    assert text.count("repair: ") == len(cert.failed)
+
+
+def test_h_repair_names_a_sampling_period_that_repairs_it(failing_design):
+    from mpccert.repair import h_repair
+
+    margin, cert = failing_design(0.05, 0.2)
+    below, above = h_repair(margin, 0.2, count=10)
+    assert below is not None or above is not None
+    for hh in (below, above):
+        if hh is not None:
+            assert failing_design(hh, 0.2)[1].check("hgamma").holds
+
+
+def test_passing_certificate_has_no_repair_hints(paper_certificate):
+    from mpccert.repair import repair_hints
+
+    assert repair_hints(paper_certificate) == {}
+    assert "repair:" not in paper_certificate.to_text()

@@ -126,7 +126,7 @@ def plot_thrust_margin(margin: Any, cert: Any, path: str | Path, *, dpi: int = 1
     t = np.linspace(0.0, n * h, 20 * n + 1)
     tk = h * np.arange(n)
     k = int(cert.hgamma.worst_k)
-    fig = figure((7.5, 3.2))
+    fig = figure((7.5, 4.0))
     ax = fig.subplots()
     ax.plot(t, margin.rho(t), "k-", lw=1.0, label="ρ(t), eq. (24)")
     ax.step(h * np.arange(n + 1), np.r_[rho_k, rho_k[-1]], where="post", color="tab:blue", lw=0.8,
@@ -139,7 +139,7 @@ def plot_thrust_margin(margin: Any, cert: Any, path: str | Path, *, dpi: int = 1
     ax.set_xlabel("t [s]")
     ax.set_ylabel("ρ [m/s²]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2, frameon=False)
     fig.suptitle("Thrust margin ρ(t), its sampled minima ρ(k) and the worst k of the h/γ condition", fontsize=10)
     fig.savefig(path, dpi=dpi)
     return path

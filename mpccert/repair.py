@@ -81,7 +81,7 @@ def gamma_repair(min_ratio: float, h: float) -> float | None:
     return h / hgamma_bound_inverse(min_ratio)
 
 
-def h_repair(margin: Any, gamma: float, *, factors: tuple[float, ...] = (0.25, 4.0), count: int = 48
+def h_repair(margin: Any, gamma: float, *, factors: tuple[float, ...] = (0.25, 4.0), count: int = 24
              ) -> tuple[float | None, float | None]:
     """The nearest sampling periods below and above ``margin.h`` at which the h/γ condition holds for ``gamma``.
 

@@ -24,7 +24,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .plots import figure
+from .citations import cite
+from .notation import describe_initial_error, display, unit_of
+from .plots import figure, plot_thrust_margin
 
 __all__ = ["Report", "write_report", "build_blocks"]
 
@@ -89,33 +91,14 @@ def _plot_hgamma(cert: Any, path: Path) -> None:
     fig = figure((7.5, 3.2))
     ax = fig.subplots()
     t = h * np.arange(hg.ratios.size)
-    ax.plot(t, hg.ratios, lw=1.0, label="rho(k+1)/rho(k)")
+    ax.plot(t, hg.ratios, lw=1.0, label="ρ(k+1)/ρ(k)")
     ax.axhline(hg.bound, color="k", ls="--", lw=1.0, label=f"bound e^(-h/γ)(1+h/γ) = {hg.bound:.4f}")
     ax.plot([hg.worst_k * h], [hg.min_ratio], "o", color="tab:red", label=f"worst k = {hg.worst_k} (t = {hg.worst_k * h:g} s)")
     ax.set_xlabel("t_k [s]")
-    ax.set_ylabel("ratio")
+    ax.set_ylabel("ratio [dimensionless]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
-    fig.suptitle("h/γ condition of Theorem 2, eq. (h/gam cons)")
-    fig.savefig(path, dpi=120)
-
-
-def _plot_rho(margin: Any, cert: Any, path: Path) -> None:
-    h = cert.model.h
-    n = cert.rho_k.size
-    t = np.linspace(0.0, n * h, 20 * n + 1)
-    fig = figure((7.5, 3.2))
-    ax = fig.subplots()
-    ax.plot(t, margin.rho(t), "k-", lw=1.0, label="rho(t), eq. (R(t))")
-    ax.step(h * np.arange(n + 1), np.r_[cert.rho_k, cert.rho_k[-1]], where="post", color="tab:blue", lw=1.0,
-            label="rho(k) = min over [t_k, t_k+1], eq. (R(k))")
-    ax.axhline(cert.rho_star, color="tab:red", ls="--", lw=1.0, label=f"rho* = {cert.rho_star:.4g} (Lemma 4)")
-    ax.axvline(margin.steps * h, color="0.5", ls=":", lw=1.0, label="end of run (horizon beyond)")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("[m/s²]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
-    fig.suptitle("Thrust margin and its interval minima")
+    fig.suptitle(f"h/γ condition of Theorem 2, {cite('h/gam cons')}")
     fig.savefig(path, dpi=120)
 
 
@@ -147,12 +130,26 @@ def build_blocks(
     tick("certificate")
     cert = scenario.certify()
     holds = cert.holds
+    margin = scenario.margin()
+    from .repair import repair_hints
+
+    hints = repair_hints(cert, margin)
+    rel = {"<": "<", "<=": "≤", ">": ">", ">=": "≥"}
+    tick("figures")
+    for name, draw in (
+        ("rho.png", lambda p: plot_thrust_margin(margin, cert, p)),
+        ("hgamma.png", lambda p: _plot_hgamma(cert, p)),
+        ("polytope.png", lambda p: plot_polytope(cert.polytope, p)),
+    ):
+        draw(out_dir / name)
+        figures.append(out_dir / name)
+    hg = cert.hgamma
     blocks += [
         _Heading(f"mpccert certificate report: {scenario.name}", 1),
         _Para(
             f"Generated {_dt.datetime.now().strftime('%Y-%m-%d %H:%M')} by mpccert {__version__} from {scenario.source}. "
-            "Equation labels refer to Izadi et al., \"High-Performance Trajectory Tracking MPC for Quadcopters with "
-            "Coupled Time-Varying Constraints and Stability Proofs\"."
+            "Equations are cited by the numbers of the printed paper: Izadi et al., \"High-Performance Trajectory "
+            "Tracking MPC for Quadcopters with Coupled Time-Varying Constraints and Stability Proofs\"."
         ),
         _Para(
             ("**Verdict: every hypothesis and inequality of Theorems 1–3 and Lemma 4 holds for this design**"
@@ -164,17 +161,29 @@ def build_blocks(
         ),
         _Para(
             f"Key figures: ρ* = {_fmt(cert.rho_star)} m/s² (Lemma 4), u_max = {_fmt(cert.u_max)} m/s², "
-            f"κ = {_fmt(cert.kappa)} (κ_sup = {_fmt(cert.kappa_sup)}), L_u = {_fmt(cert.L_u)}, λ = {_fmt(cert.lam)}, "
-            f"Θ = {_fmt(cert.theta)}; h/γ condition margin {_fmt(cert.hgamma.margin)} at k = {cert.hgamma.worst_k}."
+            f"κ = {_fmt(cert.kappa)} (κ_sup = {_fmt(cert.kappa_sup)}), L_u = {_fmt(cert.L_u)} s²/m, "
+            f"λ = {_fmt(cert.lam)}, Θ = {_fmt(cert.theta)} (κ, λ, Θ: mixed units of the state, see the quantities); "
+            f"h/γ condition margin {_fmt(hg.margin)} (dimensionless) at k = {hg.worst_k} "
+            f"(t = {hg.worst_k * cert.model.h:g} s)."
         ),
+        _Figure("rho.png", f"ρ(t) [m/s²] ({cite('R(t)')}), its sampled minima ρ(k) over each closed sampling interval "
+                           f"({cite('R(k)')}), ρ* of Lemma 4, and the worst k = {hg.worst_k} of the h/γ condition "
+                           f"({cite('h/gam cons')}) marked."),
+    ]
+    if hints:
+        blocks += [_Heading("How to repair the failing checks"),
+                   _Table(("check", "repair"), tuple((k, v) for k, v in hints.items()), tuple(True for _ in hints))]
+    blocks += [
         _Heading("Checks"),
         _Para("Each row is one hypothesis or inequality.  The margin is the signed distance to the bound "
               "(> 0: the inequality holds exactly with that much room); a check with a tolerance holds when "
               "margin ≥ −tolerance (round-off allowance, stated separately).  Status: holds/fails for float checks, "
-              "proved/refuted/undecided for rigorous ones (then the margin is a proved enclosure)."),
+              "proved/refuted/undecided for rigorous ones (then the margin is a proved enclosure).  Unit: of value, "
+              "bound and margin (blank: dimensionless; mixed: built from matrices on the state x = [p̃ ṽ a_d η], "
+              "whose entries are in m, m/s, m/s², m/s²)."),
         _Table(
-            ("check", "key", "value", "relation", "bound", "margin", "tolerance", "status", "paper"),
-            tuple((c.name, c.key, _fmt(c.value), c.relation, _fmt(c.bound),
+            ("check", "key", "value", "relation", "bound", "unit", "margin", "tolerance", "status", "paper"),
+            tuple((c.display_name, c.key, _fmt(c.value), rel[c.relation], _fmt(c.bound), unit_of(c.key),
                    f"[{_fmt(c.enclosure[0])}, {_fmt(c.enclosure[1])}]" if c.enclosure is not None else _fmt(c.margin),
                    _fmt(c.tolerance) if c.tolerance else "", c.status if c.holds else c.status.upper(), c.equation)
                   for c in cert.checks),
@@ -183,7 +192,8 @@ def build_blocks(
         _Heading("Certificate quantities"),
         _Para(f"Polytope {cert.polytope.name}; M_c by the {cert.mc.method} method; h = {cert.model.h:g} s, "
               f"γ = {cert.model.gamma:g} s, N = {cert.horizon}."),
-        _Table(("quantity", "value", "paper"), tuple((s, _fmt(v), e) for s, e, v in cert.quantities())),
+        _Table(("quantity", "value", "unit", "paper"),
+               tuple((s, _fmt(v), u, e) for _, s, v, u, e in cert.quantity_rows())),
         _Heading("Scenario"),
         _Table(
             ("key", "value"),
@@ -192,28 +202,15 @@ def build_blocks(
                 for sec, table in scenario.values.items() for k, v in table.items()
             ),
         ),
-    ]
-    tick("figures")
-    margin = scenario.margin()
-    for name, draw in (
-        ("hgamma.png", lambda p: _plot_hgamma(cert, p)),
-        ("rho.png", lambda p: _plot_rho(margin, cert, p)),
-        ("polytope.png", lambda p: plot_polytope(cert.polytope, p)),
-    ):
-        draw(out_dir / name)
-        figures.append(out_dir / name)
-    hg = cert.hgamma
-    blocks += [
         _Heading("The h/γ condition (Theorem 2)"),
         _Para(f"min_k ρ(k+1)/ρ(k) = {hg.min_ratio:.6g} at k = {hg.worst_k} (t = {hg.worst_k * cert.model.h:g} s) "
-              f"against the bound e^(-h/γ)(1+h/γ) = {hg.bound:.6g}: margin {hg.margin:.4g}, "
-              f"{len(hg.violations)} violation(s)."),
+              f"against the bound e^{{−h/γ}}(1+h/γ) = {hg.bound:.6g} ({cite('h/gam cons')}): margin {hg.margin:.4g} "
+              f"(dimensionless), {len(hg.violations)} violation(s)."),
         _Figure("hgamma.png", "ρ(k+1)/ρ(k) over the run and the horizon, against the bound; the worst k is marked."),
-        _Figure("rho.png", "ρ(t), its minima ρ(k) over each closed sampling interval, and ρ* of Lemma 4."),
         _Heading("The constraint polytope"),
         _Para(f"{cert.polytope.name}: {cert.polytope.facets} facets, {cert.polytope.rows_per_set} two-sided rows per set; "
-              f"largest inscribed axis-aligned cube of half-width {cert.cube_halfwidth:.4f} at unit circumradius, "
-              f"so u_max = ρ* × {cert.cube_halfwidth:.4f} = {cert.u_max:.4g} m/s²."),
+              f"largest inscribed axis-aligned cube of half-width {cert.cube_halfwidth:.4f} at unit circumradius "
+              f"(dimensionless), so u_max = ρ* × {cert.cube_halfwidth:.4f} = {cert.u_max:.4g} m/s²."),
         _Figure("polytope.png", "The polytope in its circumscribed sphere with the saturation cube of Theorem 3."),
     ]
     if simulate and cert.rho_star > 0:
@@ -232,24 +229,27 @@ def build_blocks(
         fails = []
         for r in results:
             s = r.summary()
+            ck = {c.key: c for c in r.checks()}
             ok = all(c.holds for c in r.checks())
             holds = holds and ok
             fails.append(not ok)
             rows.append((r.controller, ", ".join(f"{v:.3f}" for v in s["rmse"]), f"{s['rmse_combined']:.3f}",
-                         f"{s['min_polytope_margin']:.3g}", f"{s['min_ball_margin']:.3g}",
+                         f"{s['min_polytope_margin']:.3g} (allowance {ck['polytope_inter_sample'].tolerance:g})",
+                         f"{s['min_ball_margin']:.3g} (allowance {ck['ball_inter_sample'].tolerance:g})",
                          f"[{s['min_thrust']:.2f}, {s['max_thrust']:.2f}]", str(s["fallbacks"]),
                          f"{s['median_solve_ms']:.2f}", "yes" if ok else "NO"))
         blocks += [
             _Heading("Closed loop (outer loop)"),
-            _Para(f"From rest at the world origin (x0 = {np.array2string(x0, precision=3, separator=', ')}), "
-                  "25 s, exact inter-sample a_d(t) (Appendix A). Checks along each run: the optimal cost decreases by at "
+            _Para(f"From rest at the world origin: {describe_initial_error(x0)}; "
+                  f"{margin.steps * cert.model.h:g} s, exact inter-sample a_d(t) (Appendix A). Checks along each run: the optimal cost decreases by at "
                   "least the stage cost (Theorem 3), a_d(t) stays in the polytope and the ball between samples "
                   "(Lemma 1), the thrust stays in [δ, T_max], the error converges, every solve is optimal. "
                   "A margin is the signed distance to its constraint (negative: outside by that much); the checks "
                   "allow the solver's round-off, 1e-6 m/s² on the constraints and 1e-6·|J*| + 1e-8 on the cost "
                   "decrease, and hold only within that stated allowance."),
-            _Table(("controller", "RMSE x, y, z [m]", "comb.", "polytope margin", "ball margin", "thrust [m/s²]",
-                    "fallbacks", "median ms", "checks hold (within allowance)"), tuple(rows), tuple(fails)),
+            _Table(("controller", "RMSE x, y, z [m]", "comb. [m]", "polytope margin [m/s²]", "ball margin [m/s²]",
+                    "thrust [m/s²]", "fallbacks [steps]", "median solve [ms]", "checks hold (within allowance)"),
+                   tuple(rows), tuple(fails)),
             _Figure("position_errors.png", "Position errors p̃ per axis."),
             _Figure("acceleration.png", "a_d per axis against ±ρ(t) and ±ρ(t)/√3."),
             _Figure("rho_imposed.png", "ρ(t) and the radius each controller imposes."),
@@ -284,7 +284,7 @@ def _cascade_blocks(scenario: Any, out_dir: Path, figures: list[Path]) -> list[B
                      f"[{s['min_thrust']:.2f}, {s['max_thrust']:.2f}]"))
     return [
         _Heading("Cascade (nonlinear quadcopter, inner attitude loop)"),
-        _Table(("controller", "RMSE x, y, z [m]", "comb.", "paper RMSE", "paper comb.", "thrust [m/s²]"), tuple(rows)),
+        _Table(("controller", "RMSE x, y, z [m]", "comb. [m]", "paper RMSE [m]", "paper comb. [m]", "thrust [m/s²]"), tuple(rows)),
     ] + [_Figure(p.name, p.stem.replace("_", " ")) for p in figures if p.parent == out_dir and p.name.startswith("cascade")]
 
 
@@ -292,7 +292,7 @@ def _audit_blocks(scenario: Any, examples: int) -> tuple[list[Block], bool]:
     from . import audit as _audit
 
     results = _audit.audit(scenario, examples=examples)
-    rows = tuple((r.claim, str(r.examples), str(r.counterexamples), _fmt(r.worst_margin)) for r in results)
+    rows = tuple((display(r.claim), str(r.examples), str(r.counterexamples), _fmt(r.worst_margin)) for r in results)
     blocks: list[Block] = [
         _Heading("Property audit"),
         _Para(f"Each claim of the paper tested on this design with hypothesis ({examples} examples per claim)."),

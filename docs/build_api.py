@@ -16,7 +16,7 @@ MODULES = [
     "mpccert.model", "mpccert.layout", "mpccert.expressions", "mpccert.reference", "mpccert.margin",
     "mpccert.polytope", "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.rigorous",
     "mpccert.mpc", "mpccert.simulate", "mpccert.study", "mpccert.scenario", "mpccert.report", "mpccert.plots",
-    "mpccert.errors", "mpccert.citations",
+    "mpccert.errors", "mpccert.citations", "mpccert.notation", "mpccert.repair",
 ]
 OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.audit", "mpccert.sweep"]
 

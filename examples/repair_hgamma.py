@@ -13,9 +13,11 @@ from __future__ import annotations
 import numpy as np
 
 import mpccert
+from mpccert.layout import per_axis_to_block
+from mpccert.polytope import dodecahedron
 
 DRAG = (0.26, 0.28, 0.42)
-Q = mpccert.per_axis_to_block(np.diag([100, 1, 1, 1, 100, 1, 1, 1, 80, 1, 1, 1]))
+Q = per_axis_to_block(np.diag([100, 1, 1, 1, 100, 1, 1, 1, 80, 1, 1, 1]))
 R = np.diag([0.01, 0.01, 0.1])
 T_MAX, DELTA, DURATION, N = 45.21, 1.0, 10.0, 20
 
@@ -23,7 +25,7 @@ T_MAX, DELTA, DURATION, N = 45.21, 1.0, 10.0, 20
 def certify(reference: mpccert.FlatReference, h: float, gamma: float) -> mpccert.Certificate:
     model = mpccert.OuterLoopModel(drag=DRAG, gamma=gamma, h=h)
     margin = mpccert.ThrustMargin(reference, T_MAX, DELTA, h, duration=DURATION, horizon=N)
-    return mpccert.certify(model, margin, mpccert.dodecahedron(), Q, R, N)
+    return mpccert.certify(model, margin, dodecahedron(), Q, R, N)
 
 
 def main() -> tuple[mpccert.Certificate, mpccert.Certificate]:

@@ -606,7 +606,8 @@ class Certificate:
 
         mode = ", rigorous (ball arithmetic)" if self.rigorous else ""
         lines = [
-            f"mpccert certificate: polytope {self.polytope.name}, M_c by {self.mc.method}, "
+            f"mpccert certificate: polytope {self.polytope.name}, M_c by {self.mc.method}"
+            + ("" if self.mc.status == "optimal" else f" (solver status {self.mc.status})") + ", "
             f"h = {self.model.h:g} s, γ = {self.model.gamma:g} s, N = {self.horizon}{mode}",
             "Units: ρ, u_max in m/s² (mass-normalised thrust); [mixed]: built from matrices on the state "
             "x = [p̃ ṽ a_d η] (m, m/s, m/s², m/s²), no single unit; no unit: dimensionless.",

@@ -309,7 +309,8 @@ def _sweep_progress(done: int, total: int, elapsed: float) -> None:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .sweep import SweepEngineError, load_sweep, run_sweep
+    from .errors import SweepEngineError
+    from .sweep import load_sweep, run_sweep
 
     out = Path(args.out)
     if args.resume and not (out / "results.sqlite").exists():
@@ -438,12 +439,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--examples", type=_examples, default=100,
                    help=f"examples per claim for --audit (default 100, at most {MAX_REPORT_EXAMPLES})")
     p.set_defaults(func=_cmd_report)
-    from . import audit as _audit  # light: hypothesis is imported only when an audit runs
+    from .audit import configure_parser, run_cli  # light: hypothesis is imported only when an audit runs
 
     p = sub.add_parser("audit", help="search for counterexamples to the paper's claims on this design")
     _add_scenario_args(p)
-    _audit.configure_parser(p)
-    p.set_defaults(func=lambda a: _audit.run_cli(a, _scenario(a)))
+    configure_parser(p)
+    p.set_defaults(func=lambda a: run_cli(a, _scenario(a)))
     _add_sweep_parsers(sub)
     return parser
 

@@ -1,4 +1,4 @@
-"""Exceptions and warnings raised by mpccert.
+"""Every exception mpccert raises (and no warnings).
 
 Every exception derives from :class:`MpcCertError`, and also from the
 built-in exception a caller would naturally catch (``ValueError`` for bad
@@ -9,6 +9,14 @@ A hypothesis of a theorem that does not hold for a design is *not* an
 exception: it is a failing :class:`~mpccert.certificate.Check` in the
 certificate.  Exceptions are for input that cannot be used at all, and for
 situations where nothing downstream can be computed.
+
+mpccert issues no warnings (docs/design.md, "Conventions"): numerical
+trouble that does not invalidate a result is recorded in the result — the
+SDP solver's ``optimal_inaccurate`` in ``McResult.status``, shown in
+``Certificate.to_text`` and judged by the checks of eq. (3); a solve that
+was not optimal in ``MPCStep`` and counted by the closed-loop checks.  (An
+``MpcCertWarning`` class was exported earlier but never raised; it was
+removed, paper note 63.)
 """
 
 from __future__ import annotations
@@ -25,7 +33,8 @@ __all__ = [
     "UncontrollableError",
     "SolverError",
     "CertificateError",
-    "MpcCertWarning",
+    "SweepError",
+    "SweepEngineError",
 ]
 
 
@@ -73,5 +82,9 @@ class CertificateError(MpcCertError, AssertionError):
     """``Certificate.verify(strict=True)`` found a check that does not hold."""
 
 
-class MpcCertWarning(UserWarning):
-    """Numerical trouble that does not invalidate a result."""
+class SweepError(ScenarioError):
+    """A sweep file or sweep argument is invalid (the CLI exits with status 2)."""
+
+
+class SweepEngineError(MpcCertError, RuntimeError):
+    """The sweep engine failed (a task kept failing on the cluster); finished points are stored (exit status 3)."""

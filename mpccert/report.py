@@ -289,9 +289,9 @@ def _cascade_blocks(scenario: Any, out_dir: Path, figures: list[Path]) -> list[B
 
 
 def _audit_blocks(scenario: Any, examples: int) -> tuple[list[Block], bool]:
-    from . import audit as _audit
+    from .audit import audit as run_audit  # the module, not mpccert.audit (the function exported at the top)
 
-    results = _audit.audit(scenario, examples=examples)
+    results = run_audit(scenario, examples=examples)
     rows = tuple((display(r.claim), str(r.examples), str(r.counterexamples), _fmt(r.worst_margin)) for r in results)
     blocks: list[Block] = [
         _Heading("Property audit"),

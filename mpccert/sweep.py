@@ -44,7 +44,7 @@ import numpy as np
 
 from ._sweep_disturbance import DISTURBANCE_KEYS, PlantDisturbance
 from ._sweep_plot import write_sweep_plots
-from .errors import MpcCertError, ScenarioError
+from .errors import MpcCertError, ScenarioError, SweepEngineError, SweepError
 from .scenario import BUNDLED, SCHEMA, Scenario, bundled_text, load_scenario, paper_scenario, parse_scenario
 
 if sys.version_info >= (3, 11):
@@ -53,8 +53,6 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 __all__ = [
-    "SweepError",
-    "SweepEngineError",
     "Axis",
     "Compute",
     "SweepSpec",
@@ -77,14 +75,7 @@ _TOP_KEYS = {"base", "combine", "description", "axes", "compute", "disturbance",
 _COMPUTE_KEYS = {"certificate", "closed_loop", "cascade", "backend"}
 
 
-class SweepError(ScenarioError):
-    """A sweep file or sweep argument is invalid (the CLI exits with status 2)."""
-
-
-class SweepEngineError(MpcCertError, RuntimeError):
-    """The engine failed (a task kept failing on the cluster); finished points are stored (exit status 3)."""
-
-
+# SweepError and SweepEngineError live in mpccert.errors with every other exception.
 # ---------------------------------------------------------------- axes
 @dataclass(frozen=True)
 class Axis:

@@ -17,9 +17,8 @@ from mpccert import (
     OuterLoopModel,
     ThrustMargin,
     certify,
-    cube,
-    dodecahedron,
 )
+from mpccert.polytope import cube, dodecahedron
 from mpccert.certificate import Check, lambda_value, theta_bound
 from mpccert.layout import per_axis_to_block
 

@@ -9,6 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from notation_helpers import assert_cites_printed_numbers
+
+from mpccert.citations import EQUATION_NUMBERS
 from mpccert.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,9 +26,11 @@ def run(capsys, *argv):
 def test_certify_bundled_paper_text(capsys):
     code, out, err = run(capsys, "certify", "--scenario", "paper")
     assert code == 0, err
-    for word in ["rho*", "kappa", "L_u", "lambda", "Theta", "h/gamma", "Checks", "All checks hold."]:
+    for word in ["ρ*", "κ", "L_u", "λ", "Θ", "h/γ", "Checks", "All checks hold.", "m/s²", "s²/m"]:
         assert word in out
     assert err == ""
+    assert_cites_printed_numbers(out)
+    assert f"eq. ({EQUATION_NUMBERS['h/gam cons']}), Theorem 2" in out
 
 
 def test_certify_json_keys(capsys):
@@ -61,8 +66,12 @@ def test_hgamma_failure_exits_1_and_names_worst_k(capsys, tmp_path):
     f.write_text(text)
     code, out, _ = run(capsys, "certify", str(f))
     assert code == 1
-    assert "FAIL h/gamma condition" in out
-    assert "h/gamma worst k" in out
+    assert "FAIL h/γ condition" in out
+    assert "h/γ worst k" in out
+    # the hint names the gamma that repairs it, and a sampling period from the scan
+    hint = next(line for line in out.splitlines() if "repair: h/γ condition fails" in line)
+    assert "decrease γ below" in hint and "examples/repair_hgamma.py" in hint
+    assert_cites_printed_numbers(out)
     code, out, _ = run(capsys, "certify", str(f), "--json")
     assert code == 1
     d = json.loads(out)
@@ -73,7 +82,8 @@ def test_certify_rigorous_paper_exits_0_with_every_check_proved(capsys):
     code, out, err = run(capsys, "certify", "--scenario", "paper", "--rigorous")
     assert code == 0, out + err
     assert "rigorous (ball arithmetic)" in out and "All checks proved." in out
-    assert "Proved enclosures" in out and "rho* of the true rho(j)" in out
+    assert "Proved enclosures" in out and "ρ* of the true ρ(j)" in out
+    assert_cites_printed_numbers(out)
     code, out, _ = run(capsys, "certify", "--scenario", "paper", "--rigorous", "--json")
     assert code == 0
     d = json.loads(out)
@@ -146,6 +156,34 @@ def test_simulate_outer_loop_json(capsys):
                 "max_thrust", "max_cost_increase", "fallbacks", "inaccurate", "wall_s"]:
         assert key in d, key
     assert d["controller"] == "d-mpc" and len(d["rmse"]) == 3
+
+
+def test_simulate_text_shows_margins_with_their_allowance_and_the_initial_error_in_words(capsys):
+    code, out, _ = run(capsys, "simulate", "--scenario", "paper", "--controller", "d-mpc")
+    assert code == 0
+    assert "initial error: position error p̃(0) = p̄(0) − p(0) = (2, 0, −10) m" in out
+    assert "velocity error ṽ(0) = v̄(0) − v(0) = (0, 8, 4) m/s" in out and "-0." not in out.splitlines()[1]
+    row = next(line for line in out.splitlines() if line.startswith("d-mpc"))
+    assert row.count("≥ -1e-06 ok") == 2, row      # both margins carry the allowance their check grants
+    assert_cites_printed_numbers(out)
+
+
+def test_json_keys_are_ascii_and_keep_the_labels(capsys):
+    _, out, _ = run(capsys, "certify", "--scenario", "paper", "--json")
+    d = json.loads(out)
+
+    def keys(obj):
+        if isinstance(obj, dict):
+            for k, v in obj.items():
+                yield k
+                yield from keys(v)
+        elif isinstance(obj, list):
+            for v in obj:
+                yield from keys(v)
+
+    assert all(k.isascii() for k in keys(d))
+    hg = next(c for c in d["checks"] if c["key"] == "hgamma")
+    assert hg["equation_labels"] == ["h/gam cons"] and hg["equation"].startswith("eq. (38)")
 
 
 def test_simulate_cascade_json_and_initial_error(capsys):

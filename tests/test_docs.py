@@ -15,7 +15,7 @@ DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
 MODULES = [
     "mpccert.layout", "mpccert.model", "mpccert.reference", "mpccert.margin", "mpccert.polytope",
     "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.mpc", "mpccert.simulate",
-    "mpccert.scenario", "mpccert.study", "mpccert.citations",
+    "mpccert.scenario", "mpccert.study", "mpccert.citations", "mpccert.notation", "mpccert.repair",
 ]
 
 
@@ -45,3 +45,35 @@ def test_api_reference_is_current_and_complete():
     assert (ROOT / "docs" / "api.md").read_text(encoding="utf-8") == text, (
         "docs/api.md is out of date: run `python docs/build_api.py`"
     )
+
+
+def test_public_namespace_is_deliberate():
+    """Entry points and result types at the top; module helpers are not; every exported error is raised."""
+    import inspect
+
+    import mpccert
+    from mpccert import errors
+
+    exported = set(mpccert.__all__)
+    for name in ("audit", "InitialCondition", "AttitudeGains", "certify", "Certificate", "write_report", "Report"):
+        assert name in exported, name
+    for helper in ("lemma2_bounds", "lemma3_bounds", "input_set_bounds", "rho_star", "to_block", "per_axis_to_block",
+                   "block_to_per_axis", "sdp_mc", "lyapunov_mc", "small_gain", "dodecahedron", "cube",
+                   "hgamma_condition", "initial_error_at_rest", "controller_certificate", "MpcCertWarning"):
+        assert helper not in exported, helper
+    assert all(hasattr(mpccert, n) for n in exported)
+    assert inspect.isfunction(mpccert.audit)
+    # every error class of mpccert lives in mpccert.errors and is exported at the top
+    for mod_name in ("mpccert.cascade", "mpccert.sweep", "mpccert.scenario", "mpccert.mpc", "mpccert.reference"):
+        mod = importlib.import_module(mod_name)
+        for obj in vars(mod).values():
+            if inspect.isclass(obj) and issubclass(obj, BaseException) and obj.__module__ == mod_name:
+                assert obj.__name__ in exported, f"{mod_name}.{obj.__name__} is not exported"
+    source = "\n".join(p.read_text(encoding="utf-8") for p in (ROOT / "mpccert").glob("*.py") if p.name != "errors.py")
+    for name in errors.__all__:
+        assert name in exported, name
+        cls = getattr(errors, name)
+        used = re.search(rf"\b(raise\s+|except\s*\(?[\w, ]*){name}\b", source) or any(
+            issubclass(getattr(errors, other), cls) and re.search(rf"raise\s+{other}\b", source)
+            for other in errors.__all__ if other != name)
+        assert used, f"{name} is exported but never raised"

@@ -24,9 +24,9 @@ from mpccert import (
     RigorousProof,
     ThrustMargin,
     certify,
-    dodecahedron,
-    rho_star,
 )
+from mpccert.constraints import rho_star
+from mpccert.polytope import dodecahedron
 from mpccert import rigorous as rg
 from mpccert.certificate import Check, _certify
 
@@ -354,8 +354,8 @@ def test_float_checks_margin_is_the_signed_distance_and_tolerance_is_separate():
 
 def test_float_text_shows_the_tolerance_separately(paper_certificate):
     text = paper_certificate.to_text()
-    assert "spectral radius of A_d <= 1" in text
-    line = [ln for ln in text.splitlines() if "spectral radius of A_d <= 1" in ln][0]
+    assert "spectral radius of A_d ≤ 1" in text
+    line = [ln for ln in text.splitlines() if "spectral radius of A_d ≤ 1" in ln][0]
     assert "(tolerance 1e-06)" in line
     assert paper_certificate.check("spectral_radius").margin == pytest.approx(
         1.0 - paper_certificate.marginal.spectral_radius
@@ -376,6 +376,7 @@ def test_bad_rho_bounds_are_rejected(paper):
 
 
 def test_check_lookup_by_key(rig):
-    assert rig.check("kappa_gain").equation == "eq. (kappa)"
+    assert rig.check("kappa_gain").equation == "eq. (5)"          # the printed number (paper note 44)
+    assert rig.check("kappa_gain").equation_labels == ("kappa",)
     with pytest.raises(InvalidParameterError, match="kappa_gian"):
         rig.check("kappa_gian")

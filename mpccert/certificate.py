@@ -136,6 +136,7 @@ class Check:
         # Citations by LaTeX label become the printed numbers (paper note 44).
         object.__setattr__(self, "equation", cite_text(self.equation))
         object.__setattr__(self, "name", cite_text(self.name))
+        object.__setattr__(self, "reason", cite_text(self.reason))
         if not self.key:
             object.__setattr__(self, "key", _slug(self.name))
         if not self.status:
@@ -609,7 +610,7 @@ class Certificate:
             f"mpccert certificate: polytope {self.polytope.name}, M_c by {self.mc.method}"
             + ("" if self.mc.status == "optimal" else f" (solver status {self.mc.status})") + ", "
             f"h = {self.model.h:g} s, γ = {self.model.gamma:g} s, N = {self.horizon}{mode}",
-            "Units: ρ, u_max in m/s² (mass-normalised thrust); [mixed]: built from matrices on the state "
+            "Units: ρ, u_max in m/s² (mass-normalised thrust); mixed: built from matrices on the state "
             "x = [p̃ ṽ a_d η] (m, m/s, m/s², m/s²), no single unit; no unit: dimensionless.",
             "",
             "Quantities",

@@ -315,7 +315,8 @@ def test_fake_reference_certificate_with_constant_thrust():
 
 def test_closed_loop_margins_are_signed_distances_with_the_allowance_apart(paper, paper_certificate):
     """SimulationResult.checks(): margin = distance to the exact bound, the solver allowance is the tolerance."""
-    from mpccert import TrackingMPC, initial_error_at_rest, simulate_outer_loop
+    from mpccert import TrackingMPC, simulate_outer_loop
+    from mpccert.simulate import initial_error_at_rest
 
     r = simulate_outer_loop(TrackingMPC(paper_certificate), paper.reference(), paper.margin(),
                             initial_error_at_rest(paper.reference()), controller="c-mpc", steps=30)

@@ -434,7 +434,8 @@ def test_paper_scenario_hgamma(paper_margin):
 
 
 def test_hgamma_grid_matches_pointwise_condition():
-    from mpccert import FlatReference, ThrustMargin, hgamma_condition, hgamma_grid
+    from mpccert import FlatReference, ThrustMargin, hgamma_grid
+    from mpccert.margin import hgamma_condition
 
     ref = FlatReference.paper()
     grid = hgamma_grid(ref, T_max=45.21, delta=1.0, duration=5.0, horizon=5,

@@ -269,7 +269,9 @@ def test_gusts_and_noise_are_seeded(base):
 
 
 def test_thrust_gain_is_applied_to_the_plant_thrust(base):
-    from mpccert import TrackingMPC, controller_certificate, initial_error_at_rest, simulate_outer_loop
+    from mpccert import TrackingMPC, simulate_outer_loop
+    from mpccert.mpc import controller_certificate
+    from mpccert.simulate import initial_error_at_rest
 
     ref, margin = base.reference(), base.margin()
     mpc = TrackingMPC(controller_certificate(base, "d-mpc"))

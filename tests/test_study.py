@@ -170,7 +170,7 @@ def test_cli_json_keys_without_and_with_scenario(capsys, paper_rho_star):
 def test_cli_table_text(capsys):
     code, out, err = run(capsys, "polytopes", "--scenario", "paper")
     assert code == 0 and err == ""
-    for word in ["name", "facets", "rows", "inradius", "vol. frac.", "cube half-w.", "u_max", "rho*",
+    for word in ["name", "facets", "rows", "inradius", "vol. frac.", "cube half-w.", "u_max", "ρ*",
                  "dodecahedron", "geodesic-4", "sphere-fibonacci-362"]:
         assert word in out
     code, out, _ = run(capsys, "polytopes")

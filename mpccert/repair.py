@@ -166,7 +166,7 @@ def repair_hints(cert: Any, margin: Any = None) -> dict[str, str]:
                 if lo is not None:
                     parts.append(f"or decrease h to {_fmt(lo)} s")
                 if lo is None and hi is None:
-                    parts.append("(no h between h/4 and 4h repairs it at this γ)")
+                    parts[-1] += f" (no sampling period between h/4 and 4h repairs it at γ = {gamma:g} s)"
             else:
                 parts.append("or change h (ρ(k) changes with h: scan it with mpccert.hgamma_grid)")
             hints[key] = ", ".join(parts) + f"; see {EXAMPLE}."

@@ -164,22 +164,15 @@ def _parse_initial_error(text: str) -> list[float]:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
-    from .simulate import initial_error_at_rest, simulate_outer_loop
+    from .mpc import CONTROLLERS
 
     scenario = _scenario(args)
     names = list(CONTROLLERS) if args.controller == "all" else [args.controller]
     if args.cascade:
         return _cmd_simulate_cascade(args, scenario, names)
-    reference, margin = scenario.reference(), scenario.margin()
-    x0 = (
-        np.array(_parse_initial_error(args.initial_error)) if args.initial_error
-        else initial_error_at_rest(reference)
-    )
-    results = []
-    for name in names:
-        mpc = TrackingMPC(controller_certificate(scenario, name), backend=args.backend)
-        results.append(simulate_outer_loop(mpc, reference, margin, x0, controller=name))
+    x0 = np.array(_parse_initial_error(args.initial_error)) if args.initial_error else None
+    results = [scenario.simulate(name, backend=args.backend, x0=x0) for name in names]
+    x0 = results[0].x[0]
     if args.json:
         print(json.dumps([r.summary() for r in results], indent=2))
     else:
@@ -229,20 +222,18 @@ def _simulation_table(results: Sequence[object]) -> str:
 def _cmd_simulate_cascade(args: argparse.Namespace, scenario: Scenario, names: list[str]) -> int:
     import numpy as np
 
-    from .cascade import InitialCondition, cascade_summary, paper_table, plot_cascade, simulate_cascade
+    from .cascade import InitialCondition, cascade_summary, paper_table, plot_cascade
     from .quadrotor import RigidBodyState
 
     initial = None
     if args.initial_error:
         e = np.array(_parse_initial_error(args.initial_error))
         ref = scenario.reference()
-        body = InitialCondition.from_scenario(scenario).body
+        body = scenario.initial_condition().body
         # p~ = p_bar - p, v~ = v_bar - v: the body starts at p_bar(0) - p~, v_bar(0) - v~
         body = RigidBodyState(ref.position(0.0)[0] - e[0:3], ref.velocity(0.0)[0] - e[3:6], body.R, body.omega)
         initial = InitialCondition(body, a_d=e[6:9], eta=e[9:12])
-    results = [
-        simulate_cascade(scenario, controller=name, x_initial=initial, backend=args.backend) for name in names
-    ]
+    results = [scenario.cascade(name, initial=initial, backend=args.backend) for name in names]
     summaries = [cascade_summary(r) for r in results]
     if args.json:
         print(json.dumps(summaries, indent=2))

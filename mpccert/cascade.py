@@ -736,18 +736,18 @@ class CascadeResult:
         cmp = Check.compare
         o = self.outer
         return (
-            cmp("thrust T(t) >= 0 (minimum, inter-sample)", "eq. (constraint)", o.min_thrust, ">=", -constraint_tol),
-            cmp("thrust T(t) <= T_max (maximum, inter-sample)", "eq. (constraint)", o.max_thrust, "<=", o.T_max + constraint_tol),
-            cmp("a_d(t) inside rho_0|k P between samples (worst margin)", "Lemma 1", o.min_polytope_margin, ">=", -constraint_tol),
-            cmp("||a_d(t)|| <= rho(t) between samples (worst margin)", "eq. (TV cons coupled)", o.min_ball_margin, ">=", -constraint_tol),
-            cmp("a_d(0), eta(0) in U_0|0 (1 = yes)", "Theorem 2", float(self.initial_admissible), ">=", 1.0),
-            cmp("R(t) on SO(3): max ||R^T R - I||", "eq. (Rotation)", self.so3_error, "<=", so3_tol),
-            cmp("R(t) on SO(3): max |det R - 1|", "eq. (Rotation)", self.det_error, "<=", so3_tol),
+            cmp("thrust T(t) >= 0 (minimum, inter-sample)", "eq. (constraint)", o.min_thrust, ">=", -constraint_tol, key="thrust_min"),
+            cmp("thrust T(t) <= T_max (maximum, inter-sample)", "eq. (constraint)", o.max_thrust, "<=", o.T_max + constraint_tol, key="thrust_max"),
+            cmp("a_d(t) inside rho_0|k P between samples (worst margin)", "Lemma 1", o.min_polytope_margin, ">=", -constraint_tol, key="polytope_inter_sample"),
+            cmp("||a_d(t)|| <= rho(t) between samples (worst margin)", "eq. (TV cons coupled)", o.min_ball_margin, ">=", -constraint_tol, key="ball_inter_sample"),
+            cmp("a_d(0), eta(0) in U_0|0 (1 = yes)", "Theorem 2", float(self.initial_admissible), ">=", 1.0, key="initial_admissible"),
+            cmp("R(t) on SO(3): max ||R^T R - I||", "eq. (Rotation)", self.so3_error, "<=", so3_tol, key="so3_orthogonal"),
+            cmp("R(t) on SO(3): max |det R - 1|", "eq. (Rotation)", self.det_error, "<=", so3_tol, key="so3_determinant"),
             cmp(f"attitude error angle over the last {window:g} s [rad]", "inner loop (UaGAS)",
-                self.max_attitude_error_final(window), "<=", attitude_tol),
+                self.max_attitude_error_final(window), "<=", attitude_tol, key="attitude_converges"),
             cmp("intervals where R_des turns more than max_turn per RK4 step", "integrator",
-                float(self.unresolved_intervals), "<=", 0.0),
-            cmp("steps without an optimal solve", "solver outcome", float(o.inaccurate), "<=", 0.0),
+                float(self.unresolved_intervals), "<=", 0.0, key="turns_resolved"),
+            cmp("steps without an optimal solve", "solver outcome", float(o.inaccurate), "<=", 0.0, key="solver_optimal"),
         )
 
 

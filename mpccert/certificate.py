@@ -263,11 +263,27 @@ def lambda_value(kappa: float, L_u: float, A_d: Any, B_d: Any, M_q: Any, M_c: An
     return 2.0 * kappa * L_u * sigma / math.sqrt(lam_min)
 
 
+class _ReadOnlyTimings(dict):  # type: ignore[type-arg]
+    """A dict that cannot be changed after construction (picklable, JSON-serialisable)."""
+
+    def _immutable(self, *args: Any, **kwargs: Any) -> None:
+        raise TypeError("Certificate.timings is read-only.")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _immutable  # type: ignore[assignment]
+    __ior__ = _immutable  # type: ignore[assignment]
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_ReadOnlyTimings, (dict(self),))
+
+
 @dataclass(frozen=True, eq=False)
 class Certificate:
     r"""Every quantity of the stability proof for one design, and its checks.
 
-    Build it with :func:`certify`.  Arrays are read-only.
+    Build it with :func:`certify`, in one constructor call: the instance is
+    frozen, its arrays are read-only, :attr:`checks` is a tuple and
+    :attr:`timings` a read-only dict (``dataclasses.replace`` builds a new
+    certificate; :meth:`verify` recomputes the checks from the contents).
 
     Attributes
     ----------
@@ -357,6 +373,19 @@ class Certificate:
     rigorous: bool = False
     rho_k_upper: FloatArray | None = None
     proof: Any = None
+
+    def __post_init__(self) -> None:
+        checks = tuple(self.checks)
+        if not all(isinstance(c, Check) for c in checks):
+            raise InvalidParameterError("checks must be a sequence of Check; build certificates with certify().")
+        object.__setattr__(self, "checks", checks)
+        object.__setattr__(self, "timings", _ReadOnlyTimings(self.timings))
+        for name in ("Q", "R", "M_c", "K", "M_q", "rho_k", "rho_k_upper"):
+            arr = getattr(self, name)
+            if isinstance(arr, np.ndarray) and arr.flags.writeable:
+                arr = arr.copy()
+                arr.setflags(write=False)
+                object.__setattr__(self, name, arr)
 
     # ------------------------------------------------------------ shortcuts
     @property

@@ -423,14 +423,54 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--examples", type=_examples, default=100,
                    help=f"examples per claim for --audit (default 100, at most {MAX_REPORT_EXAMPLES})")
     p.set_defaults(func=_cmd_report)
-    from . import audit as _audit  # light: hypothesis is imported only when an audit runs
-
     p = sub.add_parser("audit", help="search for counterexamples to the paper's claims on this design")
     _add_scenario_args(p)
-    _audit.configure_parser(p)
-    p.set_defaults(func=lambda a: _audit.run_cli(a, _scenario(a)))
+    _add_audit_options(p)
+    p.set_defaults(func=_cmd_audit)
     _add_sweep_parsers(sub)
     return parser
+
+
+# ------------------------------------------------------------------ audit
+def _positive_int(text: str) -> int:
+    """``audit --examples``: a positive integer (no cap: the audit's budget is the user's)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _add_audit_options(p: argparse.ArgumentParser) -> None:
+    """The audit's options: ``--examples N``, ``--seed S``, ``--json`` (the scenario arguments are added apart)."""
+    p.add_argument(
+        "--examples", type=_positive_int, default=200, metavar="N",
+        help="hypothesis cases per claim (default 200; the closed-loop claim runs N/20 MPC runs of 20 steps)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
+    p.add_argument("--json", action="store_true", help="print a JSON list of per-claim results")
+
+
+def _cmd_audit(args: argparse.Namespace) -> int:
+    """Audit the scenario's certificate and print the table (or JSON); 1 if a claim has a counterexample."""
+    from .audit import audit, format_table  # light: hypothesis is imported only when an audit runs
+
+    scenario = _scenario(args)
+    cert = scenario.certify()
+    results = audit(cert, examples=int(args.examples), seed=int(args.seed))
+    if args.json:
+        print(json.dumps([r.to_dict() for r in results], indent=2))
+    else:
+        print(f"scenario: {scenario.name} ({scenario.source})")
+        print(
+            f"audit of the certificate (polytope {cert.polytope.name}, h = {cert.model.h:g} s, "
+            f"gamma = {cert.model.gamma:g} s, N = {cert.horizon}); "
+            f"budget {args.examples} hypothesis cases per claim, seed {args.seed}"
+        )
+        print(format_table(results))
+    return EXIT_CHECK_FAILED if any(r.counterexamples for r in results) else EXIT_OK
 
 
 def _one_line(text: str) -> str:

@@ -265,11 +265,36 @@ class ThrustMargin:
         self._check_feasible(argmin_t, rho_k)
         for arr in (rho_k, argmin_t, lo_T, lo_t, hi_T, hi_t):
             arr.setflags(write=False)
-        self._rho_k = rho_k
-        self._argmin_t = argmin_t
         # the float extrema of T_bar per interval: starting points of the enclosure
-        self._extrema = (lo_T, lo_t, hi_T, hi_t)
-        self._enclosures: dict[float, Any] = {}
+        self._set_state(rho_k=rho_k, argmin_t=argmin_t, extrema=(lo_T, lo_t, hi_T, hi_t),
+                        enclosures={}, time_invariant=False)
+
+    _STATE = ("_reference", "_T_max", "_delta", "_h", "_steps", "_horizon")
+
+    def _set_state(
+        self, *, rho_k: FloatArray, argmin_t: FloatArray, extrema: tuple[FloatArray, ...],
+        enclosures: dict[float, Any], time_invariant: bool,
+    ) -> None:
+        """Set the computed state, once (the only writes besides the validated inputs of ``__init__``).
+
+        ``enclosures`` caches the proved enclosures of the *time-varying*
+        :math:`\rho(j)` per ``rtol``; a copy from :meth:`to_time_invariant`
+        shares it with its source (the same reference and intervals), and
+        keeps its own cache of the derived constant enclosures.
+        """
+        set_ = object.__setattr__
+        set_(self, "_rho_k", rho_k)
+        set_(self, "_argmin_t", argmin_t)
+        set_(self, "_extrema", extrema)
+        set_(self, "_enclosures", enclosures)
+        set_(self, "_time_invariant", bool(time_invariant))
+        set_(self, "_ti_enclosures", {})
+        set_(self, "_frozen", True)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if getattr(self, "_frozen", False):
+            raise AttributeError(f"ThrustMargin is immutable: cannot set {name!r} (build a new margin instead).")
+        object.__setattr__(self, name, value)
 
     # ------------------------------------------------------------------ API
     @property
@@ -330,7 +355,7 @@ class ThrustMargin:
     @property
     def time_invariant(self) -> bool:
         """Whether :attr:`rho_k` was replaced by its minimum (see :meth:`to_time_invariant`)."""
-        return getattr(self, "_time_invariant", False)
+        return self._time_invariant
 
     def to_time_invariant(self) -> "ThrustMargin":
         r"""A copy whose every :math:`\rho(j)` is :math:`\min_j \rho(j) = \min_t \rho(t)`.
@@ -340,17 +365,16 @@ class ThrustMargin:
         true :math:`\rho(t)`, so margins along a simulation are measured
         against the real thrust limits.
         """
-        other = object.__new__(ThrustMargin)
-        other.__dict__.update(self.__dict__)
         j = int(np.argmin(self._rho_k))
         const = np.full_like(self._rho_k, self._rho_k[j])
         at = np.full_like(self._argmin_t, self._argmin_t[j])
         const.setflags(write=False)
         at.setflags(write=False)
-        other._rho_k = const
-        other._argmin_t = at
-        other._time_invariant = True
-        other._ti_enclosures = {}
+        other = ThrustMargin.__new__(ThrustMargin)  # the inputs are those of self, validated already
+        for name in self._STATE:
+            object.__setattr__(other, name, getattr(self, name))
+        other._set_state(rho_k=const, argmin_t=at, extrema=self._extrema, enclosures=self._enclosures,
+                         time_invariant=True)
         return other
 
     def enclosure(self, *, rtol: float = 1e-9) -> RhoEnclosure:
@@ -404,7 +428,7 @@ class ThrustMargin:
         base = cache[key]
         if not self.time_invariant:
             return base
-        ti = self.__dict__.setdefault("_ti_enclosures", {})
+        ti = self._ti_enclosures
         if key not in ti:
             t0 = time.perf_counter()
             lo, hi = float(np.min(base.lower)), float(np.min(base.upper))

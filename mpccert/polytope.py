@@ -55,6 +55,7 @@ __all__ = [
     "polytope_by_name",
     "GENERATORS",
     "DEFAULT_MERGE_TOL",
+    "chebyshev_ball",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -665,6 +666,63 @@ def polytope_by_name(name: str) -> Polytope:
     )
 
 
+# ------------------------------------------------------- the largest ball
+def chebyshev_ball(
+    F: Any, lower: Any, upper: Any, *, cap: float
+) -> tuple[FloatArray, float]:
+    r"""Centre and radius of the largest Euclidean ball in :math:`\{u : l \le Fu \le h\}`.
+
+    The linear program (HiGHS)
+
+    .. math::
+
+        \max_{c,\,r \le \text{cap}} r \quad\text{s.t.}\quad
+        f_j^\top c + r\|f_j\| \le h_j,\qquad -f_j^\top c + r\|f_j\| \le -l_j,
+
+    whose optimum is the Chebyshev radius: :math:`r \ge 0` is the radius of
+    the largest ball inside the set, and :math:`r < 0` means the set is
+    empty (:math:`-r` measures how far).  The LP is always feasible
+    (:math:`r \to -\infty`) and bounded (:math:`r \le` ``cap``).  It is the
+    one implementation behind Theorem 2's margin (:mod:`mpccert.claims`) and
+    the input-set strategy (:mod:`mpccert.strategies`).
+
+    Parameters
+    ----------
+    F : (m, 3) array_like
+        Rows :math:`f_j`.
+    lower, upper : (m,) array_like
+        :math:`l`, :math:`h`.
+    cap : float
+        Upper bound of :math:`r` (positive), e.g. ten times the set's scale.
+
+    Returns
+    -------
+    center : (3,) ndarray
+    radius : float
+
+    Raises
+    ------
+    SolverError
+        If HiGHS does not return an optimum (not expected: see above).
+    """
+    from scipy.optimize import linprog
+
+    from .errors import SolverError
+
+    F = np.asarray(F, dtype=np.float64)
+    cap = as_scalar("cap", cap, positive=True, fix="cap bounds the radius; pass e.g. 10 * max(rho).")
+    norms = np.linalg.norm(F, axis=1)
+    A_ub = np.vstack([np.hstack([F, norms[:, None]]), np.hstack([-F, norms[:, None]])])
+    b_ub = np.concatenate([np.asarray(upper, dtype=np.float64), -np.asarray(lower, dtype=np.float64)])
+    res = linprog(
+        c=[0.0] * F.shape[1] + [-1.0], A_ub=A_ub, b_ub=b_ub,
+        bounds=[(None, None)] * F.shape[1] + [(None, cap)], method="highs",
+    )
+    if res.status != 0:  # pragma: no cover - feasible (r -> -inf) and bounded (r <= cap)
+        raise SolverError(f"the largest-ball LP failed: {res.message}")
+    return np.asarray(res.x[:-1]), float(res.x[-1])
+
+
 # ------------------------------------------------------- the inscribed cube
 @dataclass(frozen=True, eq=False)
 class InscribedCube:
@@ -703,22 +761,62 @@ class InscribedCube:
     method: str
     evaluations: int
 
-    def verify(self, *, tol: float = 1e-9) -> bool:
+    def verify(self, *, tol: float = 1e-9, strict: bool = False) -> tuple[Any, ...]:
         r"""Recompute :math:`c` from the rotation and the original rows, and check the bound.
 
-        Returns ``True`` when :math:`R` is a rotation, the rows of
-        :attr:`polytope` equal :math:`F R^\top`, :attr:`halfwidth` equals
-        :math:`1/\max_j\|Rf_j\|_1` and :attr:`halfwidth` <= :attr:`bound`,
-        each to relative ``tol`` (default 1e-9).
+        The same contract as :meth:`mpccert.certificate.Certificate.verify`:
+        the recomputed checks (:class:`~mpccert.certificate.Check`) are
+        returned, and ``strict=True`` raises on the first that fails.  Select
+        them by :attr:`~mpccert.certificate.Check.key`:
+
+        ``rotation``
+            :math:`R` is a rotation: :math:`\max(|R^\top R - I|, |\det R - 1|) \le` ``tol``.
+        ``rows``
+            The rows of :attr:`polytope` equal :math:`F R^\top`, relative to
+            :math:`\max|F R^\top|`, to ``tol``.
+        ``halfwidth``
+            :attr:`halfwidth` equals :math:`1/\max_j\|Rf_j\|_1`, relative, to ``tol``.
+        ``bound``
+            :attr:`halfwidth` :math:`\le` :attr:`bound` (allowance ``tol`` relative).
+
+        Parameters
+        ----------
+        tol : float, optional
+            Relative allowance of every check, default 1e-9.
+        strict : bool, optional
+            Raise :class:`~mpccert.errors.CertificateError` naming the failing
+            checks instead of returning them.
+
+        Returns
+        -------
+        tuple of Check
+            All hold for a result of :func:`maximize_inscribed_cube`
+            (``all(c.holds for c in res.verify())``).
         """
+        from .certificate import Check
+        from .errors import CertificateError
+
+        tol = as_scalar("tol", tol, nonnegative=True, fix="tol is a relative allowance such as 1e-9.")
         R = self.rotation
-        ok_rot = np.max(np.abs(R.T @ R - np.eye(3))) <= tol and abs(np.linalg.det(R) - 1.0) <= tol
+        rot_err = max(float(np.max(np.abs(R.T @ R - np.eye(3)))), abs(float(np.linalg.det(R)) - 1.0))
         rows = self.original.rows @ R.T
-        ok_rows = np.allclose(self.polytope.rows, rows, rtol=tol, atol=tol * float(np.max(np.abs(rows))))
+        rows_err = float(np.max(np.abs(self.polytope.rows - rows))) / float(np.max(np.abs(rows)))
         c = 1.0 / float(np.max(np.sum(np.abs(rows), axis=1)))
-        return bool(
-            ok_rot and ok_rows and abs(c - self.halfwidth) <= tol * c and self.halfwidth <= self.bound * (1 + tol)
+        where = "Theorem 3 (saturation cube), orientation"
+        checks = (
+            Check.compare("R is a rotation (max |R'R - I|, |det R - 1|)", where, rot_err, "<=", 0.0,
+                          key="rotation", tolerance=tol),
+            Check.compare("rows equal F R' (relative deviation)", where, rows_err, "<=", 0.0,
+                          key="rows", tolerance=tol),
+            Check.compare("half-width equals 1/max_j |R f_j|_1 (relative deviation)", where,
+                          abs(c - self.halfwidth) / c, "<=", 0.0, key="halfwidth", tolerance=tol),
+            Check.compare("half-width <= min(r_in, R_circ/sqrt 3)", where, self.halfwidth, "<=", self.bound,
+                          key="bound", tolerance=tol * self.bound),
         )
+        failed = [ch.key for ch in checks if not ch.holds]
+        if strict and failed:
+            raise CertificateError(f"InscribedCube.verify: check(s) {failed} do not hold (tol = {tol:g}).")
+        return checks
 
 
 def _rotation_matrices(quaternions: FloatArray) -> FloatArray:
@@ -806,7 +904,7 @@ def maximize_inscribed_cube(
     Examples
     --------
     >>> res = maximize_inscribed_cube(octahedron(), samples=500, refine=4)
-    >>> res.original_halfwidth < res.halfwidth <= res.bound, res.verify()
+    >>> res.original_halfwidth < res.halfwidth <= res.bound, all(c.holds for c in res.verify())
     (True, True)
     """
     from scipy.optimize import minimize

@@ -58,7 +58,7 @@ from .constraints import input_set_bounds
 from .errors import InvalidParameterError
 from .margin import ThrustMargin
 from .model import OuterLoopModel
-from .polytope import Polytope, cube, dodecahedron, icosahedron, octahedron, sphere_polytope
+from .polytope import Polytope, chebyshev_ball, cube, dodecahedron, icosahedron, octahedron, sphere_polytope
 
 __all__ = [
     "outer_loop_models",
@@ -374,22 +374,6 @@ def points_in_polytope(polytope: Polytope, rho: float = 1.0) -> st.SearchStrateg
     return _point_in(polytope, rho)
 
 
-def _chebyshev_center(F: FloatArray, lower: FloatArray, upper: FloatArray, radius: float) -> tuple[FloatArray, float]:
-    """Centre and radius of the largest ball in {lower <= F u <= upper} (radius < 0: empty)."""
-    from scipy.optimize import linprog
-
-    norms = np.linalg.norm(F, axis=1)
-    A_ub = np.vstack([np.hstack([F, norms[:, None]]), np.hstack([-F, norms[:, None]])])
-    b_ub = np.concatenate([upper, -lower])
-    res = linprog(
-        c=[0.0, 0.0, 0.0, -1.0], A_ub=A_ub, b_ub=b_ub,
-        bounds=[(None, None)] * 3 + [(None, 10.0 * radius)], method="highs",
-    )
-    if res.status != 0:  # pragma: no cover - the LP is always feasible and bounded
-        raise InvalidParameterError(f"the Chebyshev-centre LP of U' failed: {res.message}")
-    return np.asarray(res.x[:3]), float(res.x[3])
-
-
 @st.composite
 def _convex_combination(draw: Any, V: FloatArray) -> FloatArray:
     n = V.shape[0]
@@ -442,7 +426,7 @@ def inputs_in_input_set(
     s = input_set_bounds(F, a_d, eta, rho_now, rho_next, h_over_gamma)
     lower, upper = np.asarray(s.lower, dtype=float), np.asarray(s.upper, dtype=float)
     scale = max(float(rho_now), float(rho_next))
-    center, r = _chebyshev_center(F, lower, upper, scale)
+    center, r = chebyshev_ball(F, lower, upper, cap=10.0 * scale)
     if r < -1e-12 * scale:
         raise InvalidParameterError(
             f"U'_(i|k) is empty for this state (largest inscribed ball radius {r:.3g} < 0); "

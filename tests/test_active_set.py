@@ -316,7 +316,7 @@ def _closed_loop_agrees(name, certs, paper, steps):
     # leaves the first input off by up to 2e-2 at k = 11 (its KKT residual there is 7e-7; the active set's 3e-11)
     np.testing.assert_allclose(a.rmse, f.rmse, atol=1e-5)
     for cf, ca in zip(f.checks(), a.checks()):
-        assert ca.holds or not cf.holds, (ca.name, ca.value, cf.value)
+        assert ca.holds or not cf.holds, (ca.key, ca.value, cf.value)
     return a
 
 
@@ -329,4 +329,4 @@ def test_closed_loop_matches_the_fast_back_end_short(name, certs, paper):
 @pytest.mark.parametrize("name", NAMES)
 def test_closed_loop_matches_the_fast_back_end_full_run(name, certs, paper):
     a = _closed_loop_agrees(name, certs, paper, None)
-    assert all(c.holds for c in a.checks()), [c.name for c in a.checks() if not c.holds]
+    assert all(c.holds for c in a.checks()), [c.key for c in a.checks() if not c.holds]

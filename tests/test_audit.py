@@ -1,4 +1,4 @@
-"""Tests of mpccert.audit: the margins against their definitions, the audit, and its command line.
+"""Tests of mpccert.audit and mpccert.claims: the margins against their definitions, the audit, and its command line.
 
 The audit of the paper scenario with the default budget runs once per
 session (module fixture) and must find nothing, within 60 s; a certificate
@@ -10,7 +10,6 @@ feasibility LP, the closed-loop simulator).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
@@ -23,18 +22,14 @@ import scipy.optimize
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mpccert.audit import (
-    CLAIMS,
-    ClaimResult,
-    audit,
-    configure_parser,
+from mpccert import cli
+from mpccert.audit import CLAIMS, ClaimResult, audit, format_table
+from mpccert.claims import (
     fallback_margin,
-    format_table,
     input_set_margin,
     intersample_margin,
     lemma4_margin,
     mpc_decrease_margin,
-    run_cli,
     terminal_decrease_margin,
     theorem1_margin,
 )
@@ -177,41 +172,32 @@ def test_audit_rejects_other_subjects():
 
 
 # ------------------------------------------------------ command line
-def _parser():
-    p = argparse.ArgumentParser(prog="mpccert audit")
-    p.add_argument("file", nargs="?")
-    p.add_argument("--scenario")
-    configure_parser(p)
-    return p
-
-
-def test_cli_json(paper, capsys):
-    args = _parser().parse_args(["--scenario", "paper", "--examples", "20", "--json"])
-    assert args.examples == 20 and args.json
-    assert run_cli(args, paper) == 0
+def test_cli_json(capsys):
+    assert cli.main(["audit", "--scenario", "paper", "--examples", "20", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert isinstance(data, list) and len(data) == len(CLAIMS)
     assert all(set(d) == KEYS and d["counterexamples"] == 0 for d in data)
 
 
-def test_cli_table_and_exit_status_on_a_counterexample(paper, paper_certificate, capsys):
+def test_cli_table_and_exit_status_on_a_counterexample(paper_certificate, capsys, monkeypatch):
     class Broken:
         name, source = "broken", "<test>"
 
         def certify(self):
             return dataclasses.replace(paper_certificate, u_max=2 * paper_certificate.u_max)
 
-    args = _parser().parse_args(["--examples", "15"])
-    assert run_cli(args, Broken()) == 1
+    monkeypatch.setattr(cli, "_scenario", lambda args: Broken())
+    assert cli.main(["audit", "--scenario", "paper", "--examples", "15"]) == 1
     out = capsys.readouterr().out
     assert out.startswith("scenario: broken (<test>)")
     assert "cube:" in out and "counterexample" in out
 
 
 @pytest.mark.parametrize("bad", ["0", "-3", "many"])
-def test_cli_rejects_a_bad_budget(bad):
-    with pytest.raises(SystemExit):
-        _parser().parse_args(["--examples", bad])
+def test_cli_rejects_a_bad_budget(bad, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["audit", "--scenario", "paper", "--examples", bad])
+    assert exc.value.code == 2 and "--examples" in capsys.readouterr().err
 
 
 def test_claim_result_to_dict():

@@ -394,7 +394,11 @@ def test_initial_condition_outside_u00_fails_its_check(paper):
     init = InitialCondition(RigidBodyState.at_rest(), a_d=[50.0, 0.0, 0.0])
     r = run_cascade(mpc, paper.reference(), paper.margin(), paper.vehicle(), init, steps=1)
     assert not r.initial_admissible
-    check = [c for c in r.checks() if "U_0|0" in c.name][0]
+    assert [c.key for c in r.checks()] == [
+        "thrust_min", "thrust_max", "polytope_inter_sample", "ball_inter_sample", "initial_admissible",
+        "so3_orthogonal", "so3_determinant", "attitude_converges", "turns_resolved", "solver_optimal",
+    ]
+    (check,) = [c for c in r.checks() if c.key == "initial_admissible"]
     assert not check.holds
 
 

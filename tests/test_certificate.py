@@ -190,7 +190,7 @@ def test_verify_catches_each_tampered_quantity(paper_certificate, change, key):
 
 def test_verify_recomputes_identically(paper_certificate):
     again = paper_certificate.verify(strict=True)
-    assert [c.name for c in again] == [c.name for c in paper_certificate.checks]
+    assert [c.key for c in again] == [c.key for c in paper_certificate.checks]
     for a, b in zip(again, paper_certificate.checks):
         assert a.holds == b.holds
         assert a.value == pytest.approx(b.value, rel=1e-9, abs=1e-15)
@@ -206,6 +206,14 @@ def test_keys_are_stable_unique_snake_case(paper_certificate):
     assert len(set(keys)) == len(keys)
     assert all(k.replace("_", "").isalnum() and k == k.lower() for k in keys)
     assert {"kappa_gain", "hgamma", "mc_lyapunov", "spectral_radius", "theta", "lu_umax"} <= set(keys)
+    # pinned: keys are API (tests and users select by them); display names may change freely
+    assert keys == [
+        "spectral_radius", "unit_semisimple", "controllable", "mc_positive_definite", "mc_lyapunov", "kappa_gain",
+        "k_definition", "closed_loop_schur", "mq_positive_definite", "mq_residual", "q_positive_definite",
+        "r_positive_definite", "reference_feasible", "hgamma", "rho_star_positive", "rho_star_definition",
+        "saturation_cube", "lu_umax", "lambda_definition", "theta",
+    ]
+    assert [d["key"] for d in paper_certificate.to_dict()["checks"]] == keys
 
 
 def test_float_margins_are_signed_distances_with_the_tolerance_apart(paper_certificate):
@@ -331,3 +339,23 @@ def test_closed_loop_margins_are_signed_distances_with_the_allowance_apart(paper
     # demanding clearance (a negative allowance) on an active constraint fails, as a distance would say
     strict = {c.key: c for c in r.checks(constraint_tol=-1e-3)}["polytope_inter_sample"]
     assert strict.holds == (r.min_polytope_margin >= 1e-3)
+
+
+def test_certificate_is_built_once_and_cannot_be_changed(paper_certificate):
+    import copy
+    import pickle
+
+    c = paper_certificate
+    assert isinstance(c.checks, tuple)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        c.checks = ()
+    with pytest.raises(TypeError, match="read-only"):
+        c.timings["total"] = 0.0
+    with pytest.raises(TypeError, match="read-only"):
+        c.timings.update(total=0.0)
+    for name in ("Q", "R", "M_c", "K", "M_q", "rho_k"):
+        assert not getattr(c, name).flags.writeable, name
+    assert pickle.loads(pickle.dumps(c.timings)) == dict(c.timings) == copy.deepcopy(c.timings)
+    json.dumps(c.to_dict()["timings"])
+    with pytest.raises(InvalidParameterError, match="sequence of Check"):
+        dataclasses.replace(c, checks=("not a check",))

@@ -1,7 +1,7 @@
 """One property test per claim of the paper, on the paper's design and on random designs.
 
 Each test names its claim in the docstring.  The properties are the margin
-functions of :mod:`mpccert.audit` (one pure function per claim, each
+functions of :mod:`mpccert.claims` (one pure function per claim, each
 cross-checked against its definition in ``tests/test_audit.py``) evaluated on
 examples from the constructive strategies of :mod:`mpccert.strategies`; a
 margin is a relative slack, >= 0 when the claim holds.  Where a definition is
@@ -25,7 +25,7 @@ import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mpccert.audit import (
+from mpccert.claims import (
     ball_margin,
     cube_margin,
     fallback_margin,

@@ -5,7 +5,7 @@ M_c violating eq. (Mc), kappa above its bound, the h/gamma condition,
 an input outside the Lemma-2/3 bounds, an inadmissible initial state, a
 saturation level above u_max, Theta below eq. (theta), a polytope that is not
 inscribed) and shows with ``hypothesis.find`` that the *same margin function*
-the claim tests and the audit use (``mpccert.audit``) then goes negative.
+the claim tests and the audit use (``mpccert.claims``) then goes negative.
 Each counterexample is re-checked from the definitions and printed with the
 prefix ``COUNTEREXAMPLE`` (``pytest -s`` or ``-rP`` shows them).
 
@@ -24,7 +24,7 @@ import scipy.optimize
 from hypothesis import find, settings
 from hypothesis import strategies as st
 
-from mpccert.audit import (
+from mpccert.claims import (
     ball_margin,
     cube_margin,
     fallback_margin,

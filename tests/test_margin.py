@@ -570,3 +570,22 @@ def test_long_run_float_mode_is_vectorised():
     short = ThrustMargin(ref, 45.21, 1.0, 0.05, duration=25.0, horizon=20)
     np.testing.assert_array_equal(long.rho_k[: short.rho_k.size], short.rho_k)
     assert long.rho_k.size == 8020
+
+
+def test_margin_is_immutable_and_its_time_invariant_copy_is_built_not_patched(paper_margin):
+    """No attribute can be set; to_time_invariant leaves its source untouched and shares only inputs."""
+    before = paper_margin.rho_k.copy()
+    ti = paper_margin.to_time_invariant()
+    for m in (paper_margin, ti):
+        with pytest.raises(AttributeError, match="immutable"):
+            m._rho_k = before
+        with pytest.raises(AttributeError, match="immutable"):
+            m.anything = 1
+        assert not m.rho_k.flags.writeable and not m.argmin_times.flags.writeable
+    assert not paper_margin.time_invariant and ti.time_invariant
+    np.testing.assert_array_equal(paper_margin.rho_k, before)
+    np.testing.assert_array_equal(ti.rho_k, np.full_like(before, before.min()))
+    assert (ti.T_max, ti.delta, ti.h, ti.steps, ti.horizon, ti.reference) == (
+        paper_margin.T_max, paper_margin.delta, paper_margin.h, paper_margin.steps, paper_margin.horizon,
+        paper_margin.reference)
+    np.testing.assert_array_equal(ti.rho([0.0, 1.0]), paper_margin.rho([0.0, 1.0]))  # the true rho(t)

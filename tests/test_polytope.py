@@ -7,6 +7,7 @@ formulas written out literally), never against stored outputs of the library.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -18,7 +19,7 @@ from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from mpccert.constraints import lemma2_bounds, lemma3_bounds
-from mpccert.errors import DimensionError, InvalidParameterError
+from mpccert.errors import CertificateError, DimensionError, InvalidParameterError
 from mpccert.polytope import (
     GENERATORS,
     PHI,
@@ -325,7 +326,7 @@ def test_polytope_by_name_knows_the_new_generators():
 @pytest.mark.parametrize("make", [cube, dodecahedron])
 def test_cube_and_dodecahedron_already_attain_one_over_sqrt3(make):
     res = maximize_inscribed_cube(make(), samples=300, refine=3)
-    assert isinstance(res, InscribedCube) and res.verify()
+    assert isinstance(res, InscribedCube) and all(c.holds for c in res.verify(strict=True))
     assert res.original_halfwidth == pytest.approx(1.0 / SQRT3, rel=1e-14)
     assert res.halfwidth == pytest.approx(1.0 / SQRT3, rel=1e-12)
     assert res.bound == pytest.approx(1.0 / SQRT3, rel=1e-12)
@@ -336,7 +337,7 @@ def test_octahedron_turned_45_degrees_gets_sqrt2_minus_1():
     R45 = Rotation.from_rotvec([math.pi / 4.0, 0.0, 0.0]).as_matrix()
     assert octahedron().rotated(R45).cube_halfwidth == pytest.approx(math.sqrt(2.0) - 1.0, rel=1e-14)
     res = maximize_inscribed_cube(octahedron(), samples=1000, refine=6)
-    assert res.verify()
+    assert all(c.holds for c in res.verify(strict=True))
     assert res.original_halfwidth == pytest.approx(1.0 / 3.0, rel=1e-14)
     assert res.halfwidth >= (math.sqrt(2.0) - 1.0) * (1.0 - 1e-9)
     assert res.halfwidth <= res.bound
@@ -349,12 +350,35 @@ def test_octahedron_turned_45_degrees_gets_sqrt2_minus_1():
     assert not np.all(res.polytope.contains((1.0 + 1e-6) * c * CORNERS, tol=1e-12))
 
 
+@pytest.mark.parametrize(
+    ("key", "change"),
+    [
+        ("rotation", lambda r: {"rotation": 1.01 * r.rotation}),
+        ("halfwidth", lambda r: {"halfwidth": r.halfwidth * (1 - 1e-6)}),
+        ("bound", lambda r: {"bound": r.halfwidth * (1 - 1e-6)}),
+        ("rows", lambda r: {"polytope": r.original}),
+    ],
+)
+def test_inscribed_cube_verify_names_the_broken_check(key, change):
+    """verify() has Certificate.verify's contract: recomputed checks by key, strict raises."""
+    res = maximize_inscribed_cube(octahedron(), samples=200, refine=2)
+    good = {c.key: c for c in res.verify()}
+    assert set(good) == {"rotation", "rows", "halfwidth", "bound"} and all(c.holds for c in good.values())
+    bad = dataclasses.replace(res, **change(res))
+    checks = {c.key: c for c in bad.verify()}
+    assert not checks[key].holds
+    with pytest.raises(CertificateError, match=key):
+        bad.verify(strict=True)
+    with pytest.raises(InvalidParameterError, match="tol"):
+        res.verify(tol=-1.0)
+
+
 @pytest.mark.parametrize("name", ["icosahedron", "sphere-fibonacci-42"])
 def test_maximize_never_worse_and_sample_only_mode(name):
     P = GENERATED[name]()
     full = maximize_inscribed_cube(P, samples=500, refine=4)
     quick = maximize_inscribed_cube(P, method="sample", samples=500)
-    assert full.verify() and quick.verify()
+    assert all(c.holds for r in (full, quick) for c in r.verify())
     assert P.cube_halfwidth <= quick.halfwidth <= full.halfwidth <= 1.0 / SQRT3
     assert full.halfwidth > P.cube_halfwidth  # neither is in its best orientation
     assert full.evaluations > quick.evaluations == 501

@@ -76,9 +76,10 @@ def runs(run_rest, run_small):
     return {"rest": run_rest, "small": run_small}
 
 
-def _check(result: SimulationResult, fragment: str):
-    found = [c for c in result.checks() if fragment in c.name]
-    assert len(found) == 1, [c.name for c in result.checks()]
+def _check(result: SimulationResult, key: str, **kwargs):
+    """The check with this :attr:`~mpccert.certificate.Check.key` (never selected by its display name)."""
+    found = [c for c in result.checks(**kwargs) if c.key == key]
+    assert len(found) == 1, [c.key for c in result.checks(**kwargs)]
     return found[0]
 
 
@@ -185,9 +186,12 @@ def test_optimal_cost_decreases_by_the_stage_cost(which, runs, cert):
 
 
 def test_checks_of_the_run_from_rest_all_hold(run_rest):
-    failed = [(c.name, c.value, c.relation, c.bound) for c in run_rest.checks() if not c.holds]
+    failed = [(c.key, c.value, c.relation, c.bound) for c in run_rest.checks() if not c.holds]
     assert not failed
-    assert len(run_rest.checks()) == 7
+    assert [c.key for c in run_rest.checks()] == [
+        "cost_decrease", "polytope_inter_sample", "ball_inter_sample", "thrust_min", "thrust_max", "converges",
+        "solver_optimal",
+    ]
     # the tolerances of checks() are the ones argued for above
     strict = run_rest.checks(cost_rtol=COST_RTOL, cost_atol=COST_ATOL, constraint_tol=CONSTRAINT_TOL)
     assert all(c.holds for c in strict)
@@ -195,10 +199,10 @@ def test_checks_of_the_run_from_rest_all_hold(run_rest):
 
 def test_checks_can_fail_with_a_negative_tolerance(run_rest):
     """The checks are not vacuous: demanding a positive margin of 1e-3 on the active constraint fails."""
-    assert _check(run_rest, "inside rho_0|k P").holds  # at the default tolerance
-    c = [c for c in run_rest.checks(constraint_tol=-1e-3) if "inside rho_0|k P" in c.name][0]
+    assert _check(run_rest, "polytope_inter_sample").holds  # at the default tolerance
+    c = _check(run_rest, "polytope_inter_sample", constraint_tol=-1e-3)
     assert not c.holds
-    c = [c for c in run_rest.checks(converge_ratio=0.0) if "converges" in c.name][0]
+    c = _check(run_rest, "converges", converge_ratio=0.0)
     assert c.holds == (np.linalg.norm(run_rest.x[-1]) == 0.0)
 
 
@@ -263,8 +267,8 @@ class ConstantInput:
 def test_a_controller_ignoring_the_constraints_fails_the_inter_sample_checks(mpc, paper, x_rest):
     u = np.array([15.0, 15.0, -15.0])  # |u| = 26 m/s^2, above every rho(t) (<= 13.2)
     r = simulate_outer_loop(ConstantInput(mpc, u), paper.reference(), paper.margin(), x_rest, steps=40)
-    assert not _check(r, "inside rho_0|k P").holds
-    assert not _check(r, "<= rho(t)").holds
+    assert not _check(r, "polytope_inter_sample").holds
+    assert not _check(r, "ball_inter_sample").holds
     assert r.min_ball_margin < -1.0
 
 
@@ -288,10 +292,10 @@ def test_a_tripled_fallback_level_fails_the_inter_sample_checks(cert, paper, x_r
         assert np.max(np.abs(r.u)) <= c.u_max
         results[label] = r
     ok, bad = results["certified"], results["tripled"]
-    assert _check(ok, "inside rho_0|k P").holds and _check(ok, "<= rho(t)").holds
-    assert not _check(bad, "inside rho_0|k P").holds
-    assert not _check(bad, "<= rho(t)").holds
-    assert not _check(ok, "steps without an optimal solve").holds  # every step fell back
+    assert _check(ok, "polytope_inter_sample").holds and _check(ok, "ball_inter_sample").holds
+    assert not _check(bad, "polytope_inter_sample").holds
+    assert not _check(bad, "ball_inter_sample").holds
+    assert not _check(ok, "solver_optimal").holds  # every step fell back
 
 
 # ================================================================= bad input
@@ -318,7 +322,7 @@ def test_bad_inputs(mpc, paper, x_rest):
 def test_full_run_of_each_controller_meets_its_checks(name, paper, x_rest):
     m = TrackingMPC(controller_certificate(paper, name))
     r = simulate_outer_loop(m, paper.reference(), paper.margin(), x_rest, controller=name)
-    failed = [(c.name, c.value, c.bound) for c in r.checks() if not c.holds]
+    failed = [(c.key, c.value, c.bound) for c in r.checks() if not c.holds]
     assert not failed
 
 
@@ -336,6 +340,6 @@ def test_coupled_constraints_track_best(paper, x_rest):
 def test_full_run_with_the_cvxpy_back_end(paper, x_rest, run_rest):
     m = TrackingMPC(controller_certificate(paper, "c-mpc"), backend="cvxpy")
     r = simulate_outer_loop(m, paper.reference(), paper.margin(), x_rest, controller="c-mpc")
-    failed = [(c.name, c.value, c.bound) for c in r.checks() if not c.holds]
+    failed = [(c.key, c.value, c.bound) for c in r.checks() if not c.holds]
     assert not failed
     assert r.rmse_combined == pytest.approx(run_rest.rmse_combined, rel=1e-4)

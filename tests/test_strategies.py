@@ -148,7 +148,7 @@ def test_piecewise_linear_thrust_gives_the_knots_as_margin():
 @given(cert=certificates())
 def test_certificates_of_random_designs_hold(cert):
     assert isinstance(cert, Certificate)
-    assert cert.holds, [c.name for c in cert.failed]
+    assert cert.holds, [c.key for c in cert.failed]
     assert cert.hgamma.holds and cert.rho_star > 0 and math.isfinite(cert.lam)
 
 

@@ -112,7 +112,7 @@ def test_u_max_agrees_with_a_full_certificate_for_the_icosahedron(paper):
     assert cert.cube_halfwidth == pytest.approx(row.cube_halfwidth, rel=1e-15)
     assert cert.u_max == pytest.approx(row.u_max, rel=1e-13)
     assert cert.rho_star == pytest.approx(scenario_rho_star(paper).rho_star, rel=1e-15)
-    assert cert.holds, [c.name for c in cert.failed]
+    assert cert.holds, [c.key for c in cert.failed]
     assert all(c.holds for c in cert.verify())
 
 

@@ -35,23 +35,8 @@ import numpy as np
 import numpy.typing as npt
 
 from .certificate import Certificate
-from .claims import (  # noqa: F401 - the margins are re-exported for code written against mpccert.audit
-    DEFAULT_RTOL,
-    MPC_COST_ATOL,
-    MPC_COST_RTOL,
-    ball_margin,
-    cube_margin,
-    fallback_margin,
-    input_set_margin,
-    intersample_margin,
-    lemma2_margin,
-    lemma3_margin,
-    lemma4_margin,
-    lyapunov_decrease_margin,
-    mpc_decrease_margin,
-    terminal_decrease_margin,
-    theorem1_margin,
-)
+from .claims import *  # noqa: F401,F403 - the margins (claims.__all__), re-exported for code written against mpccert.audit
+from .claims import DEFAULT_RTOL
 from .errors import InvalidParameterError, MpcCertError
 from .layout import ACCELERATION, FILTER
 

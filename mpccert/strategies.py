@@ -256,9 +256,9 @@ def rotations(draw: Any) -> FloatArray:
     rotation, so nothing is rejected.  Shrinks towards the identity's
     neighbourhood of simple angles.
     """
-    u1 = draw(st.floats(0.0, 1.0), label="u1")
-    u2 = draw(st.floats(0.0, 1.0), label="u2")
-    u3 = draw(st.floats(0.0, 1.0), label="u3")
+    u1 = draw(_FRACTION, label="u1")
+    u2 = draw(_FRACTION, label="u2")
+    u3 = draw(_FRACTION, label="u3")
     a, b = math.sqrt(1.0 - u1), math.sqrt(u1)
     x, y = a * math.sin(2 * math.pi * u2), a * math.cos(2 * math.pi * u2)
     z, w = b * math.sin(2 * math.pi * u3), b * math.cos(2 * math.pi * u3)
@@ -325,21 +325,35 @@ def polytopes(*, max_vertices: int = 42, rotate: bool = True) -> st.SearchStrate
     return _polytope(max_vertices, bool(rotate))
 
 
+# Strategies drawn from in the composites below, built once: building a new
+# st.floats per draw cost most of the time of a drawn state.
+_COMPONENT = st.floats(-1.0, 1.0)
+_FRACTION = st.floats(0.0, 1.0)
+_ANGLE = st.floats(0.0, 2.0 * math.pi)
+_SIGN = st.booleans()
+
+
+@lru_cache(maxsize=None)
+def _index(n: int) -> st.SearchStrategy[int]:
+    """Integers 0 .. n-1 (one strategy per n)."""
+    return st.integers(0, n - 1)
+
+
 @st.composite
 def _unit_direction(draw: Any) -> FloatArray:
-    z = draw(st.floats(-1.0, 1.0), label="direction z")
-    phi = draw(st.floats(0.0, 2.0 * math.pi), label="direction angle")
+    z = draw(_COMPONENT, label="direction z")
+    phi = draw(_ANGLE, label="direction angle")
     s = math.sqrt(max(0.0, 1.0 - z * z))
     return np.array([s * math.cos(phi), s * math.sin(phi), z])
 
 
 @st.composite
 def _point_in(draw: Any, P: Polytope, rho: float) -> FloatArray:
-    on_boundary = draw(st.booleans(), label="on the boundary")
-    fraction = 1.0 if on_boundary else draw(st.floats(0.0, 1.0), label="fraction of the boundary")
-    if draw(st.booleans(), label="at a vertex"):
+    on_boundary = draw(_SIGN, label="on the boundary")
+    fraction = 1.0 if on_boundary else draw(_FRACTION, label="fraction of the boundary")
+    if draw(_SIGN, label="at a vertex"):
         V = P.vertices
-        v = V[draw(st.integers(0, V.shape[0] - 1), label="vertex")]
+        v = V[draw(_index(V.shape[0]), label="vertex")]
         return rho * fraction * v
     d = draw(_unit_direction(), label="direction")
     return rho * fraction * d / float(P.gauge(d))
@@ -377,8 +391,8 @@ def points_in_polytope(polytope: Polytope, rho: float = 1.0) -> st.SearchStrateg
 @st.composite
 def _convex_combination(draw: Any, V: FloatArray) -> FloatArray:
     n = V.shape[0]
-    idx = [draw(st.integers(0, n - 1), label=f"vertex {i}") for i in range(4)]
-    w = np.array([1.0] + [draw(st.floats(0.0, 1.0), label=f"weight {i}") for i in range(1, 4)])
+    idx = [draw(_index(n), label=f"vertex {i}") for i in range(4)]
+    w = np.array([1.0] + [draw(_FRACTION, label=f"weight {i}") for i in range(1, 4)])
     return (w / w.sum()) @ V[idx]
 
 
@@ -440,13 +454,18 @@ def inputs_in_input_set(
 
 
 # ---------------------------------------------------------------- states
+@lru_cache(maxsize=256)
+def _norms(scale_min: float, scale_max: float) -> st.SearchStrategy[float]:
+    return _log_uniform(scale_min, scale_max)
+
+
 @st.composite
 def _vector(draw: Any, dim: int, scale_min: float, scale_max: float) -> FloatArray:
     # a point of the unit max-norm sphere: one drawn component is +-1, the others in [-1, 1]
-    v = np.array([draw(st.floats(-1.0, 1.0), label=f"component {i}") for i in range(dim)])
-    j = draw(st.integers(0, dim - 1), label="unit component")
-    v[j] = 1.0 if draw(st.booleans(), label="sign") else -1.0
-    norm = draw(_log_uniform(scale_min, scale_max), label="norm")
+    v = np.array([draw(_COMPONENT, label=f"component {i}") for i in range(dim)])
+    j = draw(_index(dim), label="unit component")
+    v[j] = 1.0 if draw(_SIGN, label="sign") else -1.0
+    norm = draw(_norms(scale_min, scale_max), label="norm")
     return norm * v / np.linalg.norm(v)
 
 
@@ -496,14 +515,16 @@ def _sample_index(certificate: Certificate) -> st.SearchStrategy[int]:
 
 
 @st.composite
-def _admissible(draw: Any, cert: Certificate, scale_min: float, scale_max: float, last: int) -> tuple[int, FloatArray]:
-    k = draw(_sample_index(cert), label="k")
+def _admissible(
+    draw: Any, cert: Certificate, index: st.SearchStrategy[int], scale_min: float, scale_max: float,
+) -> tuple[int, FloatArray]:
+    k = draw(index, label="k")
     rho = float(cert.rho_k[k])
     x = np.empty(12)
     x[:6] = draw(_vector(6, scale_min, scale_max), label="p~, v~")
     x[6:9] = draw(_point_in(cert.polytope, rho), label="a_d")
     # eta = a_d (e.g. both at one vertex) is the worst case of Theorem 2 and Lemma 4
-    same = draw(st.booleans(), label="eta equals a_d")
+    same = draw(_SIGN, label="eta equals a_d")
     x[9:12] = x[6:9] if same else draw(_point_in(cert.polytope, rho), label="eta")
     return k, x
 
@@ -532,7 +553,7 @@ def admissible_states(
     if not isinstance(certificate, Certificate):
         raise InvalidParameterError(f"certificate must be a Certificate; got {type(certificate).__name__}.")
     lo, hi = _check_range("scale", (scale_min, scale_max))
-    return _admissible(certificate, lo, hi, int(certificate.rho_k.size) - 2)
+    return _admissible(certificate, _sample_index(certificate), lo, hi)  # the index strategy built once
 
 
 # ------------------------------------------------------------ certificates

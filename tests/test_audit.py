@@ -22,6 +22,8 @@ import scipy.optimize
 from hypothesis import given
 from hypothesis import strategies as st
 
+import mpccert
+import mpccert.audit
 from mpccert import cli
 from mpccert.audit import CLAIMS, ClaimResult, audit, format_table
 from mpccert.claims import (
@@ -99,7 +101,7 @@ def test_paper_audit_json_and_table(small_paper_audit):
     assert all(r.claim in text for r in results)
 
 
-def test_audit_catches_lambda_over_100(paper_certificate):
+def test_audit_catches_lambda_over_100_and_prints_nothing(paper_certificate, capfd):
     broken = dataclasses.replace(paper_certificate, lam=paper_certificate.lam / 100)
     # The terminal claim's counterexamples lie at ||x|| ~ 100 (margin -0.72 at -100 e_1, +0.003 at -e_1):
     # 100 examples found none once the float certificate's values moved in the last digits; 400 do.
@@ -108,6 +110,7 @@ def test_audit_catches_lambda_over_100(paper_certificate):
     x = np.array(t1.example["x"])
     assert theorem1_margin(broken, x) < 0  # the reported example is a counterexample
     assert term.counterexamples >= 1
+    assert capfd.readouterr() == ("", "")  # found, shrunk and reported without printing
     assert "theorem1" in format_table((t1, term)) and "counterexample" in format_table((t1, term))
 
 
@@ -135,7 +138,8 @@ def test_audit_catches_a_small_error_in_rho_star(paper_certificate):
 def test_audit_of_a_design_without_rho_star(violating_certificate):
     c = violating_certificate
     assert not c.hgamma.holds and c.rho_star <= 0
-    results = {r.key: r for r in audit(c, examples=60)}
+    results = {r.key: r for r in audit(c, examples=60, claims=["theorem1", "lemma1", "theorem2", "lemma4", "cube",
+                                                                "fallback", "terminal", "closed_loop"])}
     for key in ("theorem1", "lemma4", "cube", "fallback", "terminal", "closed_loop"):
         assert results[key].examples == 0 and results[key].note.startswith("not applicable")
         assert math.isnan(results[key].worst_margin) and results[key].to_dict()["worst_margin"] is None
@@ -147,13 +151,6 @@ def test_audit_is_reproducible_and_seeded(paper_certificate):
     a = audit(paper_certificate, examples=30, claims=["theorem1", "theorem2"], seed=3)
     b = audit(paper_certificate, examples=30, claims=["theorem1", "theorem2"], seed=3)
     assert [r.worst_margin for r in a] == [r.worst_margin for r in b]
-
-
-def test_audit_prints_nothing(paper_certificate, capfd):
-    broken = dataclasses.replace(paper_certificate, lam=paper_certificate.lam / 100)
-    audit(broken, examples=50, claims=["theorem1", "lemma1"])
-    out, err = capfd.readouterr()
-    assert out == "" and err == ""
 
 
 @pytest.mark.parametrize(
@@ -172,9 +169,21 @@ def test_audit_rejects_other_subjects():
 
 
 # ------------------------------------------------------ command line
-def test_cli_json(capsys):
-    assert cli.main(["audit", "--scenario", "paper", "--examples", "20", "--json"]) == 0
+def test_cli_json(small_paper_audit, capsys, monkeypatch):
+    """The glue passes --examples and --seed to audit() and prints its results as JSON (the audit itself
+    is tested above on the same results)."""
+    calls = []
+
+    def fake_audit(cert, **kwargs):
+        calls.append((cert, kwargs))
+        return small_paper_audit
+
+    monkeypatch.setattr(mpccert.audit, "audit", fake_audit)
+    assert cli.main(["audit", "--scenario", "paper", "--examples", "20", "--seed", "7", "--json"]) == 0
+    ((cert, kwargs),) = calls
+    assert isinstance(cert, mpccert.Certificate) and kwargs == {"examples": 20, "seed": 7}
     data = json.loads(capsys.readouterr().out)
+    assert data == json.loads(json.dumps([r.to_dict() for r in small_paper_audit]))
     assert isinstance(data, list) and len(data) == len(CLAIMS)
     assert all(set(d) == KEYS and d["counterexamples"] == 0 for d in data)
 
@@ -186,11 +195,15 @@ def test_cli_table_and_exit_status_on_a_counterexample(paper_certificate, capsys
         def certify(self):
             return dataclasses.replace(paper_certificate, u_max=2 * paper_certificate.u_max)
 
+    real = mpccert.audit.audit
     monkeypatch.setattr(cli, "_scenario", lambda args: Broken())
+    # the real audit, on the two claims a doubled u_max breaks (all claims: test_small_paper_audit_...)
+    monkeypatch.setattr(mpccert.audit, "audit", lambda cert, **kw: real(cert, claims=["cube", "inscribed"], **kw))
     assert cli.main(["audit", "--scenario", "paper", "--examples", "15"]) == 1
     out = capsys.readouterr().out
     assert out.startswith("scenario: broken (<test>)")
-    assert "cube:" in out and "counterexample" in out
+    assert "budget 15 hypothesis cases per claim, seed 0" in out
+    assert "cube:" in out and "counterexample" in out and "inscribed:" not in out
 
 
 @pytest.mark.parametrize("bad", ["0", "-3", "many"])

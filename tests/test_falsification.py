@@ -10,7 +10,10 @@ Each counterexample is re-checked from the definitions and printed with the
 prefix ``COUNTEREXAMPLE`` (``pytest -s`` or ``-rP`` shows them).
 
 ``find`` stops at the first counterexample and shrinks it; its
-``max_examples`` is only a cap on the search, not a test budget.
+``max_examples`` is only a cap on the search, not a test budget.  Searches
+that draw a polytope use :data:`FIRST` (no shrinking: shrinking a polytope
+rebuilds hulls for seconds and changes nothing that is asserted; the
+counterexample is re-checked from the definitions all the same).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.optimize
-from hypothesis import find, settings
+from hypothesis import Phase, find, settings
 from hypothesis import strategies as st
 
 from mpccert.claims import (
@@ -53,6 +56,9 @@ from mpccert.strategies import (
 
 SEARCH = settings(max_examples=5000, database=None)
 """Search cap of ``find``; derandomised through the loaded profile."""
+
+FIRST = settings(SEARCH, phases=[Phase.explicit, Phase.reuse, Phase.generate])
+"""As :data:`SEARCH`, returning the first counterexample found (not shrunk)."""
 
 
 def report(name: str, **values) -> None:
@@ -197,7 +203,7 @@ def test_lemma1_fails_for_an_inadmissible_initial_acceleration():
         a_d = stretch * draw(points_in_polytope(P, rho))
         return P, rho, a_d, draw(points_in_polytope(P, rho)), draw(points_in_polytope(P, rho))
 
-    P, rho, a_d, eta, u = find(example(), lambda e: intersample_margin(model, *e) < 0, settings=SEARCH)
+    P, rho, a_d, eta, u = find(example(), lambda e: intersample_margin(model, *e) < 0, settings=FIRST)
     assert float(P.gauge(a_d)) > rho
     tau = np.linspace(0.0, model.h, 65)
     gauge = P.gauge(model.acceleration_between_samples(a_d, eta, u, tau))
@@ -229,7 +235,7 @@ def _outside_target(draw, which):
 def test_lemma2_fails_for_an_input_outside_the_bounds():
     """Lemma 2 with an input outside [rho~-, rho~+] (a_d, eta in U_i|k): a_d(k+1) leaves U_i+1|k."""
     model, P, a_d, eta, u, rho_next = find(
-        _outside_target("a_d"), lambda e: lemma2_margin(*e) < 0, settings=SEARCH)
+        _outside_target("a_d"), lambda e: lemma2_margin(*e) < 0, settings=FIRST)
     x = np.zeros(12)
     x[6:9], x[9:12] = a_d, eta
     a_next = (model.A_d @ x + model.B_d @ u)[6:9]
@@ -241,7 +247,7 @@ def test_lemma2_fails_for_an_input_outside_the_bounds():
 def test_lemma3_fails_for_an_input_outside_the_bounds():
     """Lemma 3 with an input outside [rho--, rho-+]: eta(k+1) leaves U_i+1|k."""
     model, P, a_d, eta, u, rho_next = find(
-        _outside_target("eta"), lambda e: lemma3_margin(e[0], e[1], e[3], e[4], e[5]) < 0, settings=SEARCH)
+        _outside_target("eta"), lambda e: lemma3_margin(e[0], e[1], e[3], e[4], e[5]) < 0, settings=FIRST)
     eta_next = model.alpha * eta + model.one_minus_alpha * u
     assert float(P.gauge(eta_next)) > rho_next
     report("Lemma 3, input outside the rho-bar bounds", polytope=P.name, h_over_gamma=model.h_over_gamma,
@@ -260,7 +266,7 @@ def test_theorem2_fails_when_the_hgamma_condition_fails():
         return r, P, rho, draw(points_in_polytope(P, rho[0])), draw(points_in_polytope(P, rho[0]))
 
     r, P, rho, a_d, eta = find(example(), lambda e: input_set_margin(e[1], e[3], e[4], e[2][0], e[2][1], e[0]) < 0,
-                               settings=SEARCH)
+                               settings=FIRST)
     assert not hgamma_condition(rho, r).holds
     alpha, beta, _, _ = coefficients(r)
     report("Theorem 2, h/gamma condition violated", h_over_gamma=r, polytope=P.name, rho=rho,
@@ -365,7 +371,7 @@ def test_polytope_not_inscribed_is_found():
         big = Polytope(P.name + "-x1.1", P.rows / 1.1)
         return big, draw(points_in_polytope(big, 1.0))
 
-    P, u = find(example(), lambda e: ball_margin(e[0], e[1]) < 0, settings=SEARCH)
+    P, u = find(example(), lambda e: ball_margin(e[0], e[1]) < 0, settings=FIRST)
     report("polytope x1.1 not inscribed", polytope=P.name, u=u, norm=float(np.linalg.norm(u)))
 
 
@@ -378,5 +384,5 @@ def test_cube_larger_than_the_inscribed_cube_is_found():
         v = np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3)))
         return P, 1.05 * P.cube_halfwidth * v
 
-    P, u = find(example(), lambda e: cube_margin(e[0], e[1]) < 0, settings=SEARCH)
+    P, u = find(example(), lambda e: cube_margin(e[0], e[1]) < 0, settings=FIRST)
     report("cube 1.05 c", polytope=P.name, u=u, gauge=float(P.gauge(u)))

@@ -83,13 +83,9 @@ def old_rho_k(margin: Any, samples_per_interval: int = 32, xtol: float = 1e-10) 
 
 def _margin_with(margin: Any, rho_k: np.ndarray) -> Any:
     """A copy of ``margin`` whose rho_k is ``rho_k`` (to certify with the old algorithm's values)."""
-    other = object.__new__(type(margin))
-    other.__dict__.update(margin.__dict__)
     arr = np.array(rho_k, dtype=np.float64)
     arr.setflags(write=False)
-    other._rho_k = arr
-    other._enclosures = {}
-    return other
+    return margin._derived(arr, margin.argmin_times, time_invariant=False)  # ThrustMargin is immutable
 
 
 # --------------------------------------------------------------------------- cases

@@ -370,11 +370,24 @@ class ThrustMargin:
         at = np.full_like(self._argmin_t, self._argmin_t[j])
         const.setflags(write=False)
         at.setflags(write=False)
-        other = ThrustMargin.__new__(ThrustMargin)  # the inputs are those of self, validated already
+        return self._derived(const, at, time_invariant=True)
+
+    def _derived(self, rho_k: FloatArray, argmin_t: FloatArray, *, time_invariant: bool) -> "ThrustMargin":
+        """A margin with the validated inputs of ``self`` and other (read-only) radii, built without ``__init__``.
+
+        For :meth:`to_time_invariant`, and for benchmarks that certify with the
+        radii of another algorithm.  The enclosure cache is shared only for a
+        time-invariant copy (its enclosures derive from the source's); other
+        radii start with an empty one.
+        """
+        for arr in (rho_k, argmin_t):
+            if arr.flags.writeable:
+                raise InvalidParameterError("rho_k and argmin_t of a derived margin must be read-only arrays.")
+        other = ThrustMargin.__new__(ThrustMargin)
         for name in self._STATE:
             object.__setattr__(other, name, getattr(self, name))
-        other._set_state(rho_k=const, argmin_t=at, extrema=self._extrema, enclosures=self._enclosures,
-                         time_invariant=True)
+        other._set_state(rho_k=rho_k, argmin_t=argmin_t, extrema=self._extrema,
+                         enclosures=self._enclosures if time_invariant else {}, time_invariant=time_invariant)
         return other
 
     def enclosure(self, *, rtol: float = 1e-9) -> RhoEnclosure:

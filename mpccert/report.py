@@ -218,15 +218,14 @@ def build_blocks(
     ]
     if simulate and cert.rho_star > 0:
         tick("simulation")
-        from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
+        from .mpc import CONTROLLERS
         from .plots import plot_outer_loop
-        from .simulate import initial_error_at_rest, simulate_outer_loop
+        from .simulate import initial_error_at_rest
 
-        x0 = initial_error_at_rest(scenario.reference())
-        results = []
-        for name in CONTROLLERS:
-            mpc = TrackingMPC(controller_certificate(scenario, name))
-            results.append(simulate_outer_loop(mpc, scenario.reference(), margin, x0, controller=name))
+        results = [scenario.simulate(name) for name in CONTROLLERS]
+        x0 = results[0].x[0]
+        start = ("From rest at the world origin" if np.array_equal(x0, initial_error_at_rest(scenario.reference()))
+                 else "From the scenario's [simulation] initial condition, filter at rest")
         figures += plot_outer_loop(results, out_dir)
         rows = []
         fails = []
@@ -241,7 +240,7 @@ def build_blocks(
                          f"{s['median_solve_ms']:.2f}", "yes" if ok else "NO"))
         blocks += [
             _Heading("Closed loop (outer loop)"),
-            _Para(f"From rest at the world origin (x0 = {np.array2string(x0, precision=3, separator=', ')}), "
+            _Para(f"{start} (x0 = {np.array2string(x0, precision=3, separator=', ')}), "
                   "25 s, exact inter-sample a_d(t) (Appendix A). Checks along each run: the optimal cost decreases by at "
                   "least the stage cost (Theorem 3), a_d(t) stays in the polytope and the ball between samples "
                   "(Lemma 1), the thrust stays in [δ, T_max], the error converges, every solve is optimal. "
@@ -272,7 +271,7 @@ def _cascade_blocks(scenario: Any, out_dir: Path, figures: list[Path]) -> list[B
         from . import cascade as _cascade
     except ImportError:  # pragma: no cover - the module ships with mpccert
         return [_Heading("Cascade"), _Para("The cascade simulation is not available in this installation.")]
-    results = [_cascade.simulate_cascade(scenario, controller=name) for name in ("c-mpc", "d-mpc", "baseline")]
+    results = [scenario.cascade(name) for name in ("c-mpc", "d-mpc", "baseline")]
     figures += list(_cascade.plot_cascade(results, out_dir))
     paper = _cascade.paper_table()
     rows = []

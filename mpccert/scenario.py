@@ -975,8 +975,13 @@ def reference_note(scenario: "Scenario") -> str | None:
         parts.append(
             f"{fit.samples} samples, spline fit residual {fit.max_residual:.2g} m, every-other-sample check "
             f"{fit.half_position_difference:.2g} m / {fit.half_acceleration_difference:.2g} m/s^2"
-            + (" (TOO SPARSE)" if fit.sparse else "")
         )
+        if fit.sparse:
+            parts.append(
+                f"THE SAMPLES ARE TOO SPARSE for the requested smoothness (the acceleration is resolved only to "
+                f"{fit.half_acceleration_difference:.2g} m/s^2 > {fit.sparse_tol:g} g): the thrust, the attitude and "
+                f"the body rates of this reference are not those of the logged flight; log at a higher rate"
+            )
     if needed > ref.end_time:
         if ref.periodic:
             parts.append(f"the run ({needed:g} s with the horizon) repeats the closed course")

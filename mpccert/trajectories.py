@@ -43,7 +43,7 @@ import numpy.typing as npt
 
 from ._reference_core import _MAX_POSITION_ORDER, _MAX_YAW_ORDER, FlatOutputReference
 from ._validation import as_drag, as_scalar
-from .errors import InvalidParameterError, MpcCertWarning
+from .errors import InvalidParameterError
 
 __all__ = [
     "PolynomialReference",
@@ -310,9 +310,11 @@ class PolynomialReference(FlatOutputReference):
 
         The fit is checked by :class:`SampleFit`: the largest residual at the samples (round-off for
         an interpolating spline) and a resolution check, the spline through every other sample
-        compared with the full one in position and acceleration; a :class:`~mpccert.errors.MpcCertWarning`
-        says the samples are too sparse when the acceleration differs by more than
-        ``sparse_tol * g`` (the thrust, the margin and the attitude depend on the acceleration).
+        compared with the full one in position and acceleration; ``fit.sparse`` records that the samples
+        are too sparse for the requested smoothness when the acceleration differs by more than
+        ``sparse_tol * g`` (the thrust, the margin and the attitude depend on the acceleration).  mpccert
+        issues no warnings: ``mpccert certify`` and the report show it on the reference line
+        (:func:`mpccert.scenario.reference_note`).
 
         Parameters
         ----------
@@ -401,16 +403,6 @@ class PolynomialReference(FlatOutputReference):
             half_position_difference=pos_diff, half_acceleration_difference=acc_diff, sparse=bool(sparse),
             sparse_tol=float(sparse_tol),
         )
-        if sparse:
-            warnings.warn(
-                f"the samples are too sparse for the requested smoothness: a spline through every other "
-                f"sample differs from the full one by {acc_diff:.3g} m/s^2 in acceleration (more than "
-                f"{sparse_tol:g} g) and {pos_diff:.3g} m in position, so the thrust, the attitude and the "
-                f"body rates of this reference are not resolved by the log. Log at a higher rate or "
-                f"smooth the log.",
-                MpcCertWarning,
-                stacklevel=2,
-            )
         return cls(
             durations, coeffs, ycoeffs, g=g_value, drag=drag, kind="samples", _fit=fit,
         )
@@ -696,7 +688,8 @@ class SampleFit:
         Largest difference, in position [m] and acceleration [m/s²], between the spline through every
         other sample and the full one: an estimate of what the log does not resolve.
     sparse : bool
-        ``half_acceleration_difference > sparse_tol * g`` (a warning was issued).
+        ``half_acceleration_difference > sparse_tol * g``: the samples are too sparse for the requested
+        smoothness (shown by :func:`mpccert.scenario.reference_note`).
     sparse_tol : float
         The threshold used, as a fraction of ``g``.
     """

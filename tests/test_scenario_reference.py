@@ -137,7 +137,16 @@ def test_samples_path_is_relative_to_the_scenario_file(tmp_path, monkeypatch):
     s = load_scenario(sub / "s.toml")
     assert Path(s["reference.file"]) == (sub / "log.csv").resolve()
     assert s.reference().kind == "samples" and s.reference().fit.samples == 201
-    assert "201 samples" in reference_note(s)
+    assert "201 samples" in reference_note(s) and "TOO SPARSE" not in reference_note(s)
+    _write_log(sub / "log.csv", np.arange(0, 4.0001, 0.5))       # 9 samples: too few
+    sparse_toml = toml.replace("duration = 2.0", "duration = 1.0")
+    (sub / "sparse.toml").write_text(sparse_toml)
+    with pytest.raises(ScenarioError, match="too few"):
+        load_scenario(sub / "sparse.toml")
+    t = np.arange(0, 4.0001, 0.25)                                 # 17 samples of a 1 rad/s circle
+    (sub / "log.csv").write_text("t,x,y,z\n" + "\n".join(f"{ti},{3*np.cos(2*ti)},{3*np.sin(2*ti)},-5" for ti in t) + "\n")
+    assert "THE SAMPLES ARE TOO SPARSE" in reference_note(load_scenario(sub / "sparse.toml"))
+    _write_log(sub / "log.csv", np.arange(0, 4.0001, 0.02))
     # the stored path is absolute: a modified copy still finds the file
     assert s.updated({"outer_loop.gamma": 0.12}).reference().fit.samples == 201
     (sub / "s2.toml").write_text(toml.replace('"log.csv"', '"missing.csv"'))

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.polynomial import polynomial as npoly
 
-from mpccert.errors import InvalidParameterError, MpcCertWarning
+from mpccert.errors import InvalidParameterError
 from mpccert.margin import ThrustMargin
 from mpccert.quadrotor import QuadrotorParameters
 from mpccert.reference import FlatReference
@@ -256,15 +256,15 @@ def test_read_samples_errors(tmp_path):
     assert t.tolist() == [0.0, 0.5] and p.shape == (2, 3) and yaw.tolist() == [0.5, 0.25]
 
 
-def test_sparse_samples_warn_and_dense_samples_do_not():
+def test_sparse_samples_are_recorded_not_warned():
     ref = FlatReference.paper()
     for dt, sparse in ((0.2, True), (0.02, False)):
         t = np.arange(0.0, 4.0 + 1e-9, dt)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")          # mpccert issues no warnings
             r = PolynomialReference.from_samples(t, ref.position(t), ref.yaw(t), drag=DRAG)
         assert r.fit.sparse is sparse
-        assert any(issubclass(w.category, MpcCertWarning) and "too sparse" in str(w.message) for w in caught) is sparse
+        assert (r.fit.half_acceleration_difference > 0.01 * 9.81) is sparse
         assert r.fit.max_residual < 1e-9 and r.covered_until() == pytest.approx(4.0)
 
 

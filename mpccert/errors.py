@@ -25,6 +25,8 @@ __all__ = [
     "UncontrollableError",
     "SolverError",
     "CertificateError",
+    "CascadeError",
+    "SingularAttitudeError",
     "MpcCertWarning",
 ]
 
@@ -71,6 +73,24 @@ class SolverError(MpcCertError, RuntimeError):
 
 class CertificateError(MpcCertError, AssertionError):
     """``Certificate.verify(strict=True)`` found a check that does not hold."""
+
+
+class CascadeError(MpcCertError, RuntimeError):
+    """The cascade cannot continue: the desired thrust vanished or the heading became singular."""
+
+
+class SingularAttitudeError(CascadeError, ExpressionError, InvalidParameterError):
+    r"""The attitude built from a thrust direction and a heading is undefined.
+
+    Raised by the one heading construction (:func:`mpccert.so3.heading_attitude`,
+    :func:`mpccert.so3.heading_attitude_jet`) when the thrust vector vanishes
+    or is horizontal along :math:`y_c = [-\sin\psi, \cos\psi, 0]`.  The same
+    singularity is met by the reference (an :class:`ExpressionError` there:
+    its expressions lead to it), by the cascade (a :class:`CascadeError`:
+    the desired thrust leads to it) and by a direct call with bad vectors (an
+    :class:`InvalidParameterError`); it is one type that each of those
+    ``except`` clauses catches.
+    """
 
 
 class MpcCertWarning(UserWarning):

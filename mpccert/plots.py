@@ -1,5 +1,7 @@
-"""Figures of closed-loop runs (outer loop), drawn with matplotlib's Agg canvas.
+"""Figures of closed-loop runs, drawn with matplotlib's Agg canvas: the package's one figure helper.
 
+:func:`figure` is the one way the package makes a figure and
+:data:`CONTROLLER_COLORS` (:func:`controller_color`) the one colour table.
 Functions take results and a directory and return the paths written; they
 never touch matplotlib's global state (no ``pyplot``, no backend switch).
 """
@@ -11,9 +13,15 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["figure", "plot_outer_loop"]
+from .errors import InvalidParameterError
 
-_COLORS = {"c-mpc": "tab:blue", "d-mpc": "tab:red", "baseline": "tab:green"}
+__all__ = ["CONTROLLER_COLORS", "controller_color", "figure", "plot_cascade", "plot_outer_loop"]
+
+#: The colour of each controller in every figure of the package.
+CONTROLLER_COLORS: dict[str, str] = {"c-mpc": "tab:blue", "d-mpc": "tab:red", "baseline": "tab:green"}
+
+#: What :func:`plot_cascade` reads from each result (a CascadeResult has them).
+_CASCADE_FIELDS = ("controller", "outer", "t", "p", "p_ref", "attitude_error", "vehicle")
 
 
 def figure(figsize: tuple[float, float] = (7.0, 4.0)) -> Any:
@@ -26,8 +34,9 @@ def figure(figsize: tuple[float, float] = (7.0, 4.0)) -> Any:
     return fig
 
 
-def _color(name: str, i: int) -> str:
-    return _COLORS.get(name, f"C{i}")
+def controller_color(name: str, i: int = 0) -> str:
+    """The colour of controller ``name`` (:data:`CONTROLLER_COLORS`), else matplotlib's cycle colour ``C{i}``."""
+    return CONTROLLER_COLORS.get(name, f"C{i}")
 
 
 def plot_outer_loop(results: Sequence[Any], out_dir: str | Path, *, dpi: int = 120) -> list[Path]:
@@ -55,7 +64,7 @@ def plot_outer_loop(results: Sequence[Any], out_dir: str | Path, *, dpi: int = 1
     axes = fig.subplots(3, 1, sharex=True)
     for i, r in enumerate(results):
         for a, ax in enumerate(axes):
-            ax.plot(r.t, r.x[:, a], color=_color(r.controller, i), label=r.controller, lw=1.2)
+            ax.plot(r.t, r.x[:, a], color=controller_color(r.controller, i), label=r.controller, lw=1.2)
     for a, ax in enumerate(axes):
         ax.set_ylabel(f"p~_{'xyz'[a]} [m]")
         ax.grid(alpha=0.3)
@@ -74,7 +83,7 @@ def plot_outer_loop(results: Sequence[Any], out_dir: str | Path, *, dpi: int = 1
         ax.plot(r0.t_fine, r0.rho_fine / np.sqrt(3), "k--", lw=0.8, label="±rho(t)/√3")
         ax.plot(r0.t_fine, -r0.rho_fine / np.sqrt(3), "k--", lw=0.8)
         for i, r in enumerate(results):
-            ax.plot(r.t_fine, r.a_d_fine[:, a], color=_color(r.controller, i), lw=1.0, label=r.controller)
+            ax.plot(r.t_fine, r.a_d_fine[:, a], color=controller_color(r.controller, i), lw=1.0, label=r.controller)
         ax.set_ylabel(f"a_d,{'xyz'[a]} [m/s²]")
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=7, ncol=2)
@@ -88,12 +97,125 @@ def plot_outer_loop(results: Sequence[Any], out_dir: str | Path, *, dpi: int = 1
     ax.plot(r0.t_fine, r0.rho_fine, "k-", lw=1.0, label="rho(t)")
     for i, r in enumerate(results):
         ax.step(r.t[:-1], r.constraint_radius_fine[:: len(r.t_fine) // (len(r.t) - 1)], where="post",
-                color=_color(r.controller, i), lw=1.0, label=f"{r.controller}: radius imposed")
+                color=controller_color(r.controller, i), lw=1.0, label=f"{r.controller}: radius imposed")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("[m/s²]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.suptitle("Thrust margin rho(t) and the radius each controller imposes")
     paths.append(out / "rho_imposed.png")
+    fig.savefig(paths[-1], dpi=dpi)
+    return paths
+
+
+def plot_cascade(results: Sequence[Any], out_dir: str | Path, *, dpi: int = 120) -> list[Path]:
+    r"""Write the case-study figures of cascade runs as PNGs.
+
+    Files: ``cascade_path.png`` (3-D reference and actual paths, start marked,
+    altitude :math:`-z` up), ``cascade_position_errors.png``
+    (:math:`\tilde p` per axis), ``cascade_acceleration.png`` (:math:`a_d`
+    per axis and controller against :math:`\pm\rho(t)/\sqrt3`,
+    :math:`\pm\rho(t)` and the controller's own radius
+    :math:`\pm\rho_{0|k}/\sqrt3`, constant for the Baseline), ``cascade_attitude.png`` (attitude-error angle,
+    log scale) and ``cascade_thrust.png`` (:math:`T(t)` with 0 and
+    :math:`T_{\max}`).
+
+    Parameters
+    ----------
+    results : sequence of CascadeResult
+        From :func:`~mpccert.cascade.simulate_cascade`.
+    out_dir : path
+        Created if missing.
+    dpi : int, optional
+
+    Returns
+    -------
+    list of Path
+    """
+    results = list(results)
+    if not results or not all(all(hasattr(r, a) for a in _CASCADE_FIELDS) for r in results):
+        raise InvalidParameterError("results must be a non-empty sequence of CascadeResult.")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+
+    def color(r: Any, i: int) -> str:
+        return controller_color(r.controller, i)
+
+    fig = figure((6.5, 5.5))
+    ax = fig.add_subplot(projection="3d")
+    ref = results[0]
+    for i, r in enumerate(results):
+        ax.plot(r.p[:, 0], r.p[:, 1], -r.p[:, 2], color=color(r, i), lw=1.0, label=r.controller)
+    ax.plot(ref.p_ref[:, 0], ref.p_ref[:, 1], -ref.p_ref[:, 2], color="k", lw=1.2, ls="--", label="reference")
+    p0 = results[0].p[0]
+    ax.scatter([p0[0]], [p0[1]], [-p0[2]], color="k", s=30, marker="o", label="start")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("-z (up) [m]")
+    ax.legend(loc="upper left", fontsize=8)
+    paths.append(out / "cascade_path.png")
+    fig.savefig(paths[-1], dpi=dpi)
+
+    fig = figure((7.5, 6.0))
+    axes = fig.subplots(3, 1, sharex=True)
+    for i, r in enumerate(results):
+        err = r.p_ref - r.p
+        for a, axa in enumerate(axes):
+            axa.plot(r.t, err[:, a], color=color(r, i), lw=1.0, label=r.controller)
+    for a, axa in enumerate(axes):
+        axa.set_ylabel(f"p~_{'xyz'[a]} [m]")
+        axa.grid(True, lw=0.3)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    paths.append(out / "cascade_position_errors.png")
+    fig.savefig(paths[-1], dpi=dpi)
+
+    fig = figure((3.2 * len(results) + 1.0, 6.5))
+    axes = fig.subplots(3, len(results), sharex=True, squeeze=False)
+    for c, r in enumerate(results):
+        o = r.outer
+        rho = o.rho_fine
+        for a in range(3):
+            axa = axes[a, c]
+            axa.plot(o.t_fine, o.a_d_fine[:, a], color=color(r, c), lw=0.9, label=f"a_d,{'xyz'[a]}")
+            axa.plot(o.t_fine, rho / np.sqrt(3.0), color="0.4", lw=0.7, ls="--", label="±rho/√3")
+            axa.plot(o.t_fine, -rho / np.sqrt(3.0), color="0.4", lw=0.7, ls="--")
+            axa.plot(o.t_fine, rho, color="k", lw=0.7, label="±rho")
+            axa.plot(o.t_fine, -rho, color="k", lw=0.7)
+            imposed = o.constraint_radius_fine / np.sqrt(3.0)
+            axa.plot(o.t_fine, imposed, color=color(r, c), lw=0.6, ls=":", label="±rho_0|k/√3 (imposed)")
+            axa.plot(o.t_fine, -imposed, color=color(r, c), lw=0.6, ls=":")
+            axa.grid(True, lw=0.3)
+            if c == 0:
+                axa.set_ylabel(f"a_d,{'xyz'[a]} [m/s²]")
+        axes[0, c].set_title(r.controller)
+        axes[-1, c].set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7)
+    paths.append(out / "cascade_acceleration.png")
+    fig.savefig(paths[-1], dpi=dpi)
+
+    fig = figure((7.0, 3.5))
+    axa = fig.add_subplot()
+    for i, r in enumerate(results):
+        axa.semilogy(r.t, np.maximum(r.attitude_error, 1e-16), color=color(r, i), lw=1.0, label=r.controller)
+    axa.set_xlabel("t [s]")
+    axa.set_ylabel("angle of R_e [rad]")
+    axa.grid(True, lw=0.3)
+    axa.legend(fontsize=8)
+    paths.append(out / "cascade_attitude.png")
+    fig.savefig(paths[-1], dpi=dpi)
+
+    fig = figure((7.0, 3.5))
+    axa = fig.add_subplot()
+    for i, r in enumerate(results):
+        axa.plot(r.outer.t_fine, r.outer.thrust_fine, color=color(r, i), lw=0.9, label=r.controller)
+    axa.axhline(results[0].vehicle.T_max, color="k", lw=0.8, ls="--", label="T_max")
+    axa.axhline(0.0, color="k", lw=0.8)
+    axa.set_xlabel("t [s]")
+    axa.set_ylabel("T [m/s²]")
+    axa.grid(True, lw=0.3)
+    axa.legend(fontsize=8)
+    paths.append(out / "cascade_thrust.png")
     fig.savefig(paths[-1], dpi=dpi)
     return paths

@@ -39,10 +39,12 @@ import numpy.typing as npt
 
 from ._validation import as_drag, as_float_array, as_scalar, as_square_psd
 from .errors import DimensionError, InvalidParameterError
+from .so3 import orthonormalize, rotation_angle, skew, vee, yaw_rotation
 
 __all__ = [
     "QuadrotorParameters",
     "RigidBodyState",
+    # re-exported from mpccert.so3, their home
     "skew",
     "vee",
     "orthonormalize",
@@ -55,121 +57,6 @@ FloatArray = npt.NDArray[np.float64]
 #: ``z_G``: the world down axis of the NED frame.
 Z_G = np.array([0.0, 0.0, 1.0])
 Z_G.setflags(write=False)
-
-
-# ----------------------------------------------------------------------------- SO(3) helpers
-def skew(a: npt.ArrayLike) -> FloatArray:
-    r"""The skew-symmetric matrix :math:`S(a)` with :math:`S(a)b = a\times b`.
-
-    Parameters
-    ----------
-    a : (..., 3) array_like
-
-    Returns
-    -------
-    (..., 3, 3) ndarray
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> a, b = np.array([1.0, 2.0, 3.0]), np.array([-1.0, 0.5, 2.0])
-    >>> bool(np.allclose(skew(a) @ b, np.cross(a, b)))
-    True
-    """
-    a = np.asarray(a, dtype=np.float64)
-    if a.shape[-1:] != (3,):
-        raise DimensionError(f"a: expected shape (..., 3) but found {a.shape}.")
-    out = np.zeros(a.shape + (3,))
-    out[..., 0, 1] = -a[..., 2]
-    out[..., 0, 2] = a[..., 1]
-    out[..., 1, 0] = a[..., 2]
-    out[..., 1, 2] = -a[..., 0]
-    out[..., 2, 0] = -a[..., 1]
-    out[..., 2, 1] = a[..., 0]
-    return out
-
-
-def vee(M: npt.ArrayLike) -> FloatArray:
-    r"""The inverse of :func:`skew`, applied to the skew-symmetric part of ``M``.
-
-    .. math::
-
-        \operatorname{vee}(M) = \tfrac12\,[M_{32}-M_{23},\ M_{13}-M_{31},\ M_{21}-M_{12}],
-
-    so that ``vee(skew(a)) == a`` and, for a matrix that is skew only up to
-    round-off, the symmetric error is discarded.
-
-    Parameters
-    ----------
-    M : (..., 3, 3) array_like
-
-    Returns
-    -------
-    (..., 3) ndarray
-    """
-    M = np.asarray(M, dtype=np.float64)
-    if M.shape[-2:] != (3, 3):
-        raise DimensionError(f"M: expected shape (..., 3, 3) but found {M.shape}.")
-    return 0.5 * np.stack(
-        [M[..., 2, 1] - M[..., 1, 2], M[..., 0, 2] - M[..., 2, 0], M[..., 1, 0] - M[..., 0, 1]],
-        axis=-1,
-    )
-
-
-def orthonormalize(R: npt.ArrayLike) -> FloatArray:
-    r"""The nearest rotation matrix (the orthogonal polar factor), by SVD.
-
-    For :math:`R = U\Sigma V^\top`, returns :math:`U\,\mathrm{diag}(1, 1, \det UV^\top)V^\top`,
-    the element of SO(3) closest to ``R`` in the Frobenius norm.
-
-    Parameters
-    ----------
-    R : (..., 3, 3) array_like
-
-    Returns
-    -------
-    (..., 3, 3) ndarray
-    """
-    R = np.asarray(R, dtype=np.float64)
-    if R.shape[-2:] != (3, 3):
-        raise DimensionError(f"R: expected shape (..., 3, 3) but found {R.shape}.")
-    U, _, Vt = np.linalg.svd(R)
-    d = np.sign(np.linalg.det(U @ Vt))
-    U = U.copy()
-    U[..., :, 2] *= d[..., None]
-    return U @ Vt
-
-
-def rotation_angle(R: npt.ArrayLike) -> FloatArray:
-    r"""The rotation angle :math:`\theta \in [0, \pi]` of ``R`` in SO(3).
-
-    Computed from :math:`\|R - I\|_F = 2\sqrt2\sin(\theta/2)` as
-    :math:`\theta = 2\arcsin(\|R-I\|_F / (2\sqrt2))`, which is accurate for
-    small angles (unlike :math:`\arccos((\operatorname{tr}R - 1)/2)`).
-
-    Parameters
-    ----------
-    R : (..., 3, 3) array_like
-
-    Returns
-    -------
-    (...) ndarray
-    """
-    R = np.asarray(R, dtype=np.float64)
-    dist = np.linalg.norm(R - np.eye(3), axis=(-2, -1))
-    return 2.0 * np.arcsin(np.clip(dist / (2.0 * np.sqrt(2.0)), 0.0, 1.0))
-
-
-def yaw_rotation(yaw: float) -> FloatArray:
-    r"""The level attitude with heading ``yaw``: a rotation about :math:`z_G`.
-
-    It is the attitude of :class:`~mpccert.reference.FlatReference`'s
-    construction for the hover thrust axis :math:`z_B = z_G`:
-    :math:`x_B = [\cos\psi, \sin\psi, 0]`.
-    """
-    psi = as_scalar("yaw", yaw)
-    c, s = np.cos(psi), np.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _matrix3(name: str, value: Any) -> FloatArray:

@@ -46,7 +46,7 @@ import sympy
 from ._validation import as_drag, as_float_array, as_scalar
 from .errors import DimensionError, ExpressionError, InvalidParameterError
 from .expressions import TIME, check_expression, derivatives, parse_expression
-from .quadrotor import skew, vee
+from .so3 import AttitudeJet, _heading_jet, heading_attitude, heading_attitude_jet, skew
 
 if TYPE_CHECKING:  # pragma: no cover
     from .quadrotor import QuadrotorParameters
@@ -65,10 +65,10 @@ _MAX_YAW_ORDER = 2
 
 #: ``z_B`` is undefined when ``T̄ <= _THRUST_TOL * g`` (free fall).
 _THRUST_TOL = 1e-9
-#: The heading construction is singular when ``‖y_c × z̄_B‖ < _HEADING_TOL``.
-_HEADING_TOL = 1e-9
 #: Relative size of an imaginary part that is accepted as round-off.
 _IMAG_TOL = 1e-12
+#: The advice of the heading singularity (the construction and its check live in mpccert.so3).
+_HEADING_FIX = "Change the yaw or the position reference near this time."
 
 _POSITION_NAMES = ("position", "velocity", "acceleration", "jerk", "snap")
 _YAW_NAMES = ("yaw", "yaw rate", "yaw acceleration")
@@ -140,164 +140,6 @@ def _as_times(t: Any) -> FloatArray:
 def _readonly(arr: FloatArray) -> FloatArray:
     arr.flags.writeable = False
     return arr
-
-
-@dataclass(frozen=True, eq=False)
-class AttitudeJet:
-    r"""An attitude with its first two time derivatives and its body rate.
-
-    Attributes
-    ----------
-    R, R_dot, R_ddot : (n, 3, 3) ndarray
-        :math:`R(t)`, :math:`\dot R(t)`, :math:`\ddot R(t)`.
-    omega : (n, 3) ndarray
-        The body rate :math:`\omega = \operatorname{vee}(R^\top\dot R)`,
-        so that :math:`\dot R = R S(\omega)` (eq. Rotation).
-    omega_dot : (n, 3) ndarray
-        :math:`\dot\omega = \operatorname{vee}(\dot R^\top\dot R + R^\top\ddot R)`,
-        the derivative of :math:`S(\omega) = R^\top\dot R`.
-    thrust : (n,) ndarray
-        :math:`\|f\|`, the norm of the thrust vector the attitude was built from.
-    """
-
-    R: FloatArray
-    R_dot: FloatArray
-    R_ddot: FloatArray
-    omega: FloatArray
-    omega_dot: FloatArray
-    thrust: FloatArray
-
-
-def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
-    return np.einsum("...i,...i->...", a, b)
-
-
-def _normalize_jet(
-    a: FloatArray, a1: FloatArray, a2: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """``(n, u, u̇, ü)`` for ``n = ‖a‖``, ``u = a/n``, from ``a, ȧ, ä`` (product rule, exact)."""
-    n = np.linalg.norm(a, axis=-1)
-    with np.errstate(all="ignore"):
-        u = a / n[..., None]
-        n1 = _dot(u, a1)                                      # d‖a‖/dt = a·ȧ/‖a‖
-        n2 = (_dot(a1, a1) + _dot(a, a2) - n1**2) / n          # from (n ṅ)' = ȧ·ȧ + a·ä
-        u1 = (a1 - u * n1[..., None]) / n[..., None]           # a = n u
-        u2 = (a2 - 2.0 * u1 * n1[..., None] - u * n2[..., None]) / n[..., None]
-    return n, u, u1, u2
-
-
-def _cross_jet(
-    a: tuple[FloatArray, FloatArray, FloatArray], b: tuple[FloatArray, FloatArray, FloatArray]
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``(c, ċ, c̈)`` of ``c = a × b`` (Leibniz rule)."""
-    return (
-        np.cross(a[0], b[0]),
-        np.cross(a[1], b[0]) + np.cross(a[0], b[1]),
-        np.cross(a[2], b[0]) + 2.0 * np.cross(a[1], b[1]) + np.cross(a[0], b[2]),
-    )
-
-
-def _attitude_jet_core(
-    f: FloatArray, f1: FloatArray, f2: FloatArray,
-    psi: FloatArray, psi1: FloatArray, psi2: FloatArray,
-) -> tuple[AttitudeJet, FloatArray]:
-    """The construction of :class:`FlatReference` on a 2-jet; returns the jet and ``‖y_c × z_B‖``."""
-    thrust, z, z1, z2 = _normalize_jet(f, f1, f2)
-    c, s = np.cos(psi), np.sin(psi)
-    zero = np.zeros_like(psi)
-    yc = np.stack([-s, c, zero], axis=-1)
-    yc1 = psi1[..., None] * np.stack([-c, -s, zero], axis=-1)
-    yc2 = psi2[..., None] * np.stack([-c, -s, zero], axis=-1) + (psi1**2)[..., None] * np.stack(
-        [s, -c, zero], axis=-1
-    )
-    w = _cross_jet((yc, yc1, yc2), (z, z1, z2))
-    heading, x, x1, x2 = _normalize_jet(*w)
-    y, y1, y2 = _cross_jet((z, z1, z2), (x, x1, x2))
-    R = np.stack([x, y, z], axis=-1)
-    R1 = np.stack([x1, y1, z1], axis=-1)
-    R2 = np.stack([x2, y2, z2], axis=-1)
-    Rt = np.swapaxes(R, -1, -2)
-    omega = vee(Rt @ R1)
-    omega_dot = vee(np.swapaxes(R1, -1, -2) @ R1 + Rt @ R2)
-    return AttitudeJet(R, R1, R2, omega, omega_dot, thrust), heading
-
-
-def heading_attitude_jet(
-    f: npt.ArrayLike,
-    f_dot: npt.ArrayLike,
-    f_ddot: npt.ArrayLike,
-    yaw: npt.ArrayLike,
-    yaw_rate: npt.ArrayLike,
-    yaw_acceleration: npt.ArrayLike,
-    *,
-    thrust_tol: float = 1e-9,
-    heading_tol: float = 1e-9,
-) -> AttitudeJet:
-    r"""The attitude with thrust axis :math:`f/\|f\|` and heading :math:`\psi`, with its rates, exactly.
-
-    The construction of :class:`FlatReference` (``z_B = f/‖f‖``,
-    ``y_c = [−sin ψ, cos ψ, 0]``, ``x_B = y_c × z_B/‖y_c × z_B‖``,
-    ``y_B = z_B × x_B``, ``R = [x_B y_B z_B]``) carried out on truncated
-    Taylor jets: every intermediate quantity is propagated with its first two
-    time derivatives by the product, quotient and chain rules, so
-    :math:`\dot R`, :math:`\ddot R`, :math:`\omega = \operatorname{vee}(R^\top\dot R)`
-    and :math:`\dot\omega` are exact up to round-off (no finite differences).
-
-    Parameters
-    ----------
-    f, f_dot, f_ddot : (n, 3) array_like
-        The thrust vector :math:`f = T z_B` and its first two derivatives.
-    yaw, yaw_rate, yaw_acceleration : (n,) array_like
-        :math:`\psi, \dot\psi, \ddot\psi`.
-    thrust_tol : float, default 1e-9
-        :math:`\|f\|` must exceed this (else ``z_B`` is undefined).
-    heading_tol : float, default 1e-9
-        :math:`\|y_c \times z_B\|` must exceed this (else ``x_B`` is undefined).
-
-    Returns
-    -------
-    AttitudeJet
-
-    Raises
-    ------
-    InvalidParameterError
-        :math:`\|f\| \le` ``thrust_tol`` or :math:`\|y_c\times z_B\| <` ``heading_tol`` somewhere.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> f = np.array([[1.0, 2.0, 9.0]]); f1 = np.array([[0.5, -1.0, 0.2]]); f2 = np.zeros((1, 3))
-    >>> jet = heading_attitude_jet(f, f1, f2, [0.3], [0.1], [0.0])
-    >>> bool(np.allclose(jet.R_dot, jet.R @ skew(jet.omega)))   # eq. (Rotation)
-    True
-    """
-    fs = [as_float_array(n, a) for n, a in (("f", f), ("f_dot", f_dot), ("f_ddot", f_ddot))]
-    for name, a in zip(("f", "f_dot", "f_ddot"), fs):
-        if a.ndim != 2 or a.shape[1] != 3 or a.shape != fs[0].shape:
-            raise DimensionError(f"{name}: expected shape (n, 3) = {fs[0].shape} but found {a.shape}.")
-    n = fs[0].shape[0]
-    psis = [np.atleast_1d(as_float_array(name, a)) for name, a in
-            (("yaw", yaw), ("yaw_rate", yaw_rate), ("yaw_acceleration", yaw_acceleration))]
-    for name, a in zip(("yaw", "yaw_rate", "yaw_acceleration"), psis):
-        if a.shape != (n,):
-            raise DimensionError(f"{name}: expected shape ({n},) but found {a.shape}.")
-    t_tol = as_scalar("thrust_tol", thrust_tol, positive=True)
-    h_tol = as_scalar("heading_tol", heading_tol, positive=True)
-    thrust = np.linalg.norm(fs[0], axis=1)
-    if np.any(thrust <= t_tol):
-        i = int(np.argmax(thrust <= t_tol))
-        raise InvalidParameterError(
-            f"the thrust vector vanishes at index {i}: ||f|| = {float(thrust[i]):.3g} <= {t_tol:g}, "
-            f"so the thrust axis z_B is undefined. Keep the thrust away from zero."
-        )
-    jet, heading = _attitude_jet_core(*fs, *psis)
-    if np.any(heading < h_tol):
-        i = int(np.argmax(heading < h_tol))
-        raise InvalidParameterError(
-            f"the heading construction is singular at index {i}: ||y_c x z_B|| = "
-            f"{float(heading[i]):.3g} < {h_tol:g} (z_B horizontal along y_c)."
-        )
-    return jet
 
 
 @dataclass(frozen=True, eq=False)
@@ -954,24 +796,9 @@ class FlatReference:
             an expression is not finite.
         """
         times = _as_times(t)
-        z = self._z_body(times)
-        psi = self._yaw_derivative(0, times)
-        y_c = np.stack([-np.sin(psi), np.cos(psi), np.zeros_like(psi)], axis=1)
-        x = np.cross(y_c, z)
-        norm = np.linalg.norm(x, axis=1)
-        low = norm < _HEADING_TOL
-        if np.any(low):
-            i = int(np.argmax(low))
-            raise ExpressionError(
-                f"the heading construction is singular at t = {float(times[i])!r}: z_B = "
-                f"{z[i].tolist()} is horizontal along y_c = [-sin(yaw), cos(yaw), 0] "
-                f"(yaw = {float(psi[i])!r}), ||y_c x z_B|| = {float(norm[i]):.3g} < "
-                f"{_HEADING_TOL:g}, so x_B is undefined. Change the yaw or the position "
-                f"reference near this time."
-            )
-        x /= norm[:, None]
-        y = np.cross(z, x)
-        return np.stack([x, y, z], axis=2)
+        self._z_body(times)  # raises the free-fall error
+        f = self._thrust_vector(times)  # f, not z_B: the same arithmetic as attitude_jet(t).R
+        return heading_attitude(f, self._yaw_derivative(0, times), t=times, fix=_HEADING_FIX)
 
     # ------------------------------------------------------------------ full feasible reference
     def thrust_vector_rate(self, t: npt.ArrayLike) -> FloatArray:
@@ -1033,15 +860,7 @@ class FlatReference:
         f1 = -self._drag * self._derivative(2, times) - self._derivative(3, times)
         f2 = -self._drag * self._derivative(3, times) - self._derivative(4, times)
         psi = [self._yaw_derivative(k, times) for k in range(3)]
-        jet, heading = _attitude_jet_core(f, f1, f2, *psi)
-        low = heading < _HEADING_TOL
-        if np.any(low):
-            i = int(np.argmax(low))
-            raise ExpressionError(
-                f"the heading construction is singular at t = {float(times[i])!r}: "
-                f"||y_c x z_B|| = {float(heading[i]):.3g} < {_HEADING_TOL:g}, so x_B is undefined. "
-                f"Change the yaw or the position reference near this time."
-            )
+        jet = _heading_jet(f, f1, f2, *psi, t=times, fix=_HEADING_FIX)
         return jet
 
     def angular_velocity(self, t: npt.ArrayLike) -> FloatArray:

@@ -36,7 +36,7 @@ import numpy.typing as npt
 
 from ._validation import as_float_array, as_positive_int, as_scalar
 from .certificate import Check
-from .errors import CascadeError, InvalidParameterError, MpcCertError
+from .errors import CascadeError, InvalidParameterError
 from .inner_loop import (
     AttitudeGains,
     FilterJet,
@@ -52,11 +52,11 @@ from .inner_loop import (
     inner_loop_setpoint,
 )
 from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
-from .mpc import CONTROLLERS, MPCStep, TrackingMPC, controller_certificate
+from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
 from .plots import plot_cascade
 from .quadrotor import QuadrotorParameters, RigidBodyState, yaw_rotation
 from .reference import ReferenceTrajectory
-from .simulate import SimulationResult, run_length
+from .simulate import SimulationResult, outer_loop_result, run_length, run_mpc
 from .so3 import _mtm, attitude_errors, rotation_angle
 
 __all__ = [
@@ -269,8 +269,8 @@ class CascadeResult:
 
     @property
     def thrust_margins(self) -> tuple[float, float]:
-        r"""``(min_t T − 0, T_max − max_t T)``: the room left in eq. (constraint) [m/s²]."""
-        return self.outer.min_thrust, self.outer.T_max - self.outer.max_thrust
+        r"""``(min_t T − δ, T_max − max_t T)``: the room left in the thrust band [m/s²] (paper note 45)."""
+        return self.outer.min_thrust - self.outer.delta, self.outer.T_max - self.outer.max_thrust
 
     @property
     def max_cost_increase(self) -> float:
@@ -331,7 +331,9 @@ class CascadeResult:
         Parameters
         ----------
         constraint_tol : float, optional
-            Slack on the thrust and :math:`a_d` constraints [m/s²]; default
+            Absolute slack on the thrust band :math:`\delta \le T \le T_{\max}`
+            and the :math:`a_d` constraints [m/s²] (the checks of
+            :meth:`SimulationResult.constraint_checks`, paper note 45); default
             1e-7, above the interior-point solver's feasibility tolerance
             (D-MPC's polytope rows hold to about -1.4e-9 on the paper run).
         so3_tol : float, optional
@@ -349,33 +351,20 @@ class CascadeResult:
         cmp = Check.compare
         o = self.outer
         return (
-            cmp("thrust T(t) >= 0 (minimum, inter-sample)", "eq. (constraint)", o.min_thrust, ">=", -constraint_tol),
-            cmp("thrust T(t) <= T_max (maximum, inter-sample)", "eq. (constraint)", o.max_thrust, "<=", o.T_max + constraint_tol),
-            cmp("a_d(t) inside rho_0|k P between samples (worst margin)", "Lemma 1", o.min_polytope_margin, ">=", -constraint_tol),
-            cmp("||a_d(t)|| <= rho(t) between samples (worst margin)", "eq. (TV cons coupled)", o.min_ball_margin, ">=", -constraint_tol),
-            cmp("a_d(0), eta(0) in U_0|0 (1 = yes)", "Theorem 2", float(self.initial_admissible), ">=", 1.0),
-            cmp("R(t) on SO(3): max ||R^T R - I||", "eq. (Rotation)", self.so3_error, "<=", so3_tol),
-            cmp("R(t) on SO(3): max |det R - 1|", "eq. (Rotation)", self.det_error, "<=", so3_tol),
+            *o.constraint_checks(constraint_tol),
+            cmp("a_d(0), eta(0) in U_0|0 (1 = yes)", "Theorem 2", float(self.initial_admissible), ">=", 1.0,
+                key="initial_admissible"),
+            cmp("R(t) on SO(3): max ||R^T R - I||", "eq. (Rotation)", self.so3_error, "<=", so3_tol, key="so3_orthogonal"),
+            cmp("R(t) on SO(3): max |det R - 1|", "eq. (Rotation)", self.det_error, "<=", so3_tol, key="so3_determinant"),
             cmp(f"attitude error angle over the last {window:g} s [rad]", "inner loop (UaGAS)",
-                self.max_attitude_error_final(window), "<=", attitude_tol),
+                self.max_attitude_error_final(window), "<=", attitude_tol, key="attitude_converges"),
             cmp("intervals where R_des turns more than max_turn per RK4 step", "integrator",
-                float(self.unresolved_intervals), "<=", 0.0),
-            cmp("steps without an optimal solve", "solver outcome", float(o.inaccurate), "<=", 0.0),
+                float(self.unresolved_intervals), "<=", 0.0, key="integrator_resolved"),
+            cmp("steps without an optimal solve", "solver outcome", float(o.inaccurate), "<=", 0.0, key="solver_optimal"),
         )
 
 
 # ----------------------------------------------------------------------------- simulation
-def _outer_result(**values: Any) -> SimulationResult:
-    """A :class:`SimulationResult` from the cascade's samples (only the fields it declares)."""
-    names = {f.name for f in dataclasses.fields(SimulationResult)}
-    missing = [f.name for f in dataclasses.fields(SimulationResult)
-               if f.name not in values and f.default is dataclasses.MISSING
-               and f.default_factory is dataclasses.MISSING]
-    if missing:  # pragma: no cover - a change of SimulationResult this module does not know
-        raise MpcCertError(f"SimulationResult needs fields the cascade does not provide: {missing}.")
-    return SimulationResult(**{k: v for k, v in values.items() if k in names})
-
-
 def _slice_reference(traj: ReferenceTrajectory, sl: slice) -> ReferenceTrajectory:
     values = {f.name: getattr(traj, f.name) for f in dataclasses.fields(ReferenceTrajectory)}
     return ReferenceTrajectory(**{k: (v[sl] if isinstance(v, np.ndarray) else v) for k, v in values.items()})
@@ -499,14 +488,6 @@ def run_cascade(
     rho0 = float(cert.rho_k[0])
     initial_ok = bool(np.max(np.abs(F @ a_d)) <= rho0 and np.max(np.abs(F @ eta)) <= rho0)
 
-    xs = np.empty((K + 1, STATE_DIM))
-    us = np.empty((K, 3))
-    status: list[str] = []
-    raw: list[str] = []
-    fallback = np.zeros(K, dtype=bool)
-    solve_s = np.empty(K)
-    iters = np.empty(K, dtype=np.int64)
-    cost = np.empty(K)
     n_sub = np.empty(K, dtype=np.int64)
     unresolved = 0
     # per-interval pieces, concatenated at the end
@@ -533,18 +514,9 @@ def run_cascade(
         x[FILTER] = eta
         return x
 
-    for k in range(K):
-        xs[k] = measured(k, y)
-        st: MPCStep = mpc.step(xs[k], k)
-        u = np.asarray(st.u, dtype=np.float64)
-        us[k] = u
-        status.append(st.status)
-        raw.append(str(getattr(st, "raw_status", st.status)))
-        fallback[k] = st.fallback
-        solve_s[k] = st.solve_s
-        iters[k] = st.iterations
-        cost[k] = st.cost
-
+    def advance(k: int, x: FloatArray, u: FloatArray) -> FloatArray:
+        """Integrate sampling interval ``k`` under the held ``u``; the next measured error."""
+        nonlocal y, a_d, eta, unresolved
         # set-points on the interval's half-step grid, refined where R_des turns fast
         Mk, level = M, 0
         tr = _slice_reference(traj, slice(2 * M * k, 2 * M * (k + 1) + 1))
@@ -602,7 +574,10 @@ def run_cascade(
             pr_parts.append(tr.position[-1:])
             Rd_parts.append(sp.R_d[-1:])
             wd_parts.append(sp.omega_d[-1:])
-    xs[K] = measured(K, y)
+        return measured(k + 1, y)
+
+    log = run_mpc(mpc, measured(0, y), K, advance)
+    xs, us = log.x, log.u
 
     # figures on the RK4 grid
     t_nodes = np.concatenate(t_parts)
@@ -627,21 +602,14 @@ def run_cascade(
     ad = np.concatenate(ad_parts)
     rho_fine = margin.rho(t_fine)
     radius = np.concatenate(rad_parts)
-    gauge = np.max(np.abs(ad @ F.T), axis=1)
     thrust_fine = np.concatenate(Tf_parts)
-    stage = np.einsum("ij,jk,ik->i", xs[:K], cert.Q, xs[:K]) + np.einsum("ij,jk,ik->i", us, cert.R, us)
-    V = cert.terminal_cost(xs)
     wall = time.perf_counter() - t_start
-    arrays = (xs, us, fallback, solve_s, iters, cost, ad, t_fine, rho_fine, radius, gauge, thrust_fine,
-              stage, V, t_nodes, p, v, R, w, T_nodes, taus, att, att_norm, rate_err, p_ref, n_sub)
-    for arr in arrays:
+    for arr in (t_nodes, p, v, R, w, T_nodes, taus, att, att_norm, rate_err, p_ref, n_sub):
         arr.setflags(write=False)
-    outer = _outer_result(
-        controller=controller, backend=mpc.backend, t=h * np.arange(K + 1), x=xs, u=us,
-        status=tuple(status), raw_status=tuple(raw), fallback=fallback, solve_s=solve_s,
-        iterations=iters, cost=cost, stage=stage, V=V, t_fine=t_fine, a_d_fine=ad, rho_fine=rho_fine,
-        constraint_radius_fine=radius, polytope_gauge_fine=gauge, thrust_fine=thrust_fine,
-        T_max=vehicle.T_max, delta=margin.delta, wall_s=wall, extra={"cascade": True, "substeps": M},
+    outer = outer_loop_result(
+        log, mpc, controller=controller, t_fine=t_fine, a_d_fine=ad, rho_fine=rho_fine,
+        constraint_radius_fine=radius, thrust_fine=thrust_fine, T_max=vehicle.T_max, delta=margin.delta,
+        wall_s=wall, extra={"cascade": True, "substeps": M},
     )
     return CascadeResult(
         outer=outer, t=t_nodes, p=p, v=v, R=R, omega=w, p_ref=p_ref, thrust=T_nodes, torque=taus,

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import numpy.typing as npt
@@ -25,7 +25,15 @@ from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
 from .model import filter_coefficients
 from .mpc import TrackingMPC
 
-__all__ = ["SimulationResult", "simulate_outer_loop", "initial_error_at_rest", "run_length"]
+__all__ = [
+    "MPCLog",
+    "SimulationResult",
+    "initial_error_at_rest",
+    "outer_loop_result",
+    "run_length",
+    "run_mpc",
+    "simulate_outer_loop",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -36,6 +44,129 @@ def run_length(mpc: TrackingMPC, steps: int | None) -> int:
     if K > mpc.steps:
         raise InvalidParameterError(f"steps = {K} exceeds the {mpc.steps} steps the radii cover.")
     return K
+
+
+@dataclass(frozen=True, eq=False)
+class MPCLog:
+    """What :func:`run_mpc` records, step by step.
+
+    Attributes
+    ----------
+    x : (K+1, 12) ndarray
+        The recorded states :math:`x_0, \dots, x_K` (block order).
+    u : (K, 3) ndarray
+        The applied inputs.
+    status, raw_status : tuple of str
+        Solver status per step, normalised and as the back end said it.
+    fallback : (K,) bool ndarray
+    solve_s : (K,) ndarray
+        Solve time per step [s].
+    iterations : (K,) int ndarray
+    cost : (K,) ndarray
+        :math:`J^*(x_k)`.
+    """
+
+    x: FloatArray
+    u: FloatArray
+    status: tuple[str, ...]
+    raw_status: tuple[str, ...]
+    fallback: npt.NDArray[np.bool_]
+    solve_s: FloatArray
+    iterations: npt.NDArray[np.int64]
+    cost: FloatArray
+
+
+def run_mpc(
+    mpc: TrackingMPC,
+    x0: FloatArray,
+    steps: int,
+    advance: Callable[[int, FloatArray, FloatArray], FloatArray],
+    measure: Callable[[int, FloatArray], FloatArray] | None = None,
+) -> MPCLog:
+    """The step-by-step MPC loop, the one both the outer-loop and the cascade simulations run.
+
+    For ``k = 0, …, steps-1``: the controller is given ``measure(k, x_k)``
+    (default ``x_k``), its input :math:`u_k` is recorded with the solver's
+    outcome, and ``x_{k+1} = advance(k, x_k, u_k)``.
+
+    Parameters
+    ----------
+    mpc : TrackingMPC
+        Or any object with ``step(x, k) -> MPCStep``.
+    x0 : (12,) ndarray
+        The first recorded state.
+    steps : int
+        ``K``, already validated (:func:`run_length`).
+    advance : callable
+        The plant over one sample: the exact :math:`A_d x + B_d u`, a
+        disturbed plant, or the cascade's RK4 integration.
+    measure : callable, optional
+        What the controller sees of :math:`x_k`.
+
+    Returns
+    -------
+    MPCLog
+    """
+    K = steps
+    xs = np.empty((K + 1, STATE_DIM))
+    us = np.empty((K, 3))
+    xs[0] = x0
+    status: list[str] = []
+    raw: list[str] = []
+    fallback = np.zeros(K, dtype=bool)
+    solve_s = np.empty(K)
+    iters = np.empty(K, dtype=np.int64)
+    cost = np.empty(K)
+    for k in range(K):
+        st = mpc.step(xs[k] if measure is None else measure(k, xs[k]), k)
+        u = np.asarray(st.u, dtype=np.float64)
+        us[k] = u
+        status.append(st.status)
+        raw.append(str(getattr(st, "raw_status", st.status)))
+        fallback[k] = st.fallback
+        solve_s[k] = st.solve_s
+        iters[k] = st.iterations
+        cost[k] = st.cost
+        xs[k + 1] = advance(k, xs[k], u)
+    return MPCLog(xs, us, tuple(status), tuple(raw), fallback, solve_s, iters, cost)
+
+
+def outer_loop_result(
+    log: MPCLog,
+    mpc: TrackingMPC,
+    *,
+    controller: str,
+    t_fine: FloatArray,
+    a_d_fine: FloatArray,
+    rho_fine: FloatArray,
+    constraint_radius_fine: FloatArray,
+    thrust_fine: FloatArray,
+    T_max: float,
+    delta: float,
+    wall_s: float,
+    extra: dict[str, Any],
+) -> SimulationResult:
+    """A :class:`SimulationResult` from a :class:`MPCLog` and the inter-sample signals (arrays made read-only).
+
+    The polytope gauge :math:`\max_j|f_j^\top a_d(t)|`, the stage cost and
+    the terminal cost :math:`V(x_k)` are computed here, once for both simulations.
+    """
+    cert = mpc.certificate
+    K = log.u.shape[0]
+    xs, us = log.x, log.u
+    gauge = np.max(np.abs(a_d_fine @ cert.polytope.rows.T), axis=1)
+    stage = np.einsum("ij,jk,ik->i", xs[:K], cert.Q, xs[:K]) + np.einsum("ij,jk,ik->i", us, cert.R, us)
+    V = cert.terminal_cost(xs)
+    for arr in (xs, us, log.fallback, log.solve_s, log.iterations, log.cost, a_d_fine, t_fine, rho_fine,
+                constraint_radius_fine, gauge, thrust_fine, stage, V):
+        arr.setflags(write=False)
+    return SimulationResult(
+        controller=controller, backend=mpc.backend, t=cert.model.h * np.arange(K + 1), x=xs, u=us,
+        status=log.status, raw_status=log.raw_status, fallback=log.fallback, solve_s=log.solve_s,
+        iterations=log.iterations, cost=log.cost, stage=stage, V=V, t_fine=t_fine, a_d_fine=a_d_fine,
+        rho_fine=rho_fine, constraint_radius_fine=constraint_radius_fine, polytope_gauge_fine=gauge,
+        thrust_fine=thrust_fine, T_max=T_max, delta=delta, wall_s=wall_s, extra=extra,
+    )
 
 
 def initial_error_at_rest(reference: Any, position: Any = (0.0, 0.0, 0.0)) -> FloatArray:
@@ -224,17 +355,46 @@ class SimulationResult:
         return (
             cmp("J*(x_k+1) - J*(x_k) + stage(x_k, u_k) <= 0 (worst k, in units of the solver allowance)",
                 "Theorem 3 proof", worst_dec, "<=", 0.0, key="cost_decrease", tolerance=1.0),
-            cmp("a_d(t) inside rho_0|k P between samples (worst margin)", "Lemma 1", self.min_polytope_margin, ">=", 0.0,
-                key="polytope_inter_sample", tolerance=constraint_tol),
-            cmp("||a_d(t)|| <= rho(t) between samples (worst margin)", "eq. (TV cons coupled)", self.min_ball_margin,
-                ">=", 0.0, key="ball_inter_sample", tolerance=constraint_tol),
-            cmp("thrust T(t) >= delta (minimum)", "eq. (constraint), eq. (R(t))", self.min_thrust, ">=", self.delta,
-                key="thrust_min", tolerance=constraint_tol),
-            cmp("thrust T(t) <= T_max (maximum)", "eq. (constraint)", self.max_thrust, "<=", self.T_max,
-                key="thrust_max", tolerance=constraint_tol),
+            *self.constraint_checks(constraint_tol),
             cmp("error converges: ||x_K|| / ||x_0||", "Theorem 3 (UGAS)", xK / x0 if x0 > 0 else 0.0, "<=", converge_ratio,
                 key="converges"),
             cmp("steps without an optimal solve", "solver outcome", float(self.inaccurate), "<=", 0.0, key="solver_optimal"),
+        )
+
+    def constraint_checks(self, constraint_tol: float) -> tuple[Check, ...]:
+        r"""The inter-sample constraints: polytope (Lemma 1), ball (eq. TV cons coupled), thrust band.
+
+        The thrust rule (paper note 45): :math:`\delta \le T(t) \le T_{\max}`.
+        eq. (constraint) asks :math:`0 \le T`; the design promises the
+        stronger :math:`T \ge \delta`, because :math:`\|a_d\| \le \rho(t)
+        \le \bar T - \delta` gives :math:`T = \|a_d + \bar T\bar z_B\| \ge
+        \bar T - \|a_d\| \ge \delta` (eq. R(t)), and the stronger claim is
+        the one a run can confirm or refute.  Each margin is the signed
+        distance to the exact bound; ``constraint_tol`` [m/s²] is an absolute
+        allowance, the separate ``tolerance`` of the check.  The cascade uses
+        the same checks (:meth:`~mpccert.cascade.CascadeResult.checks`).
+
+        Parameters
+        ----------
+        constraint_tol : float
+            Absolute slack [m/s²]; a negative value demands that much margin.
+
+        Returns
+        -------
+        tuple of Check
+            Keys ``polytope_inter_sample``, ``ball_inter_sample``, ``thrust_min``, ``thrust_max``.
+        """
+        tol = as_scalar("constraint_tol", constraint_tol)
+        cmp = Check.compare
+        return (
+            cmp("a_d(t) inside rho_0|k P between samples (worst margin)", "Lemma 1", self.min_polytope_margin, ">=", 0.0,
+                key="polytope_inter_sample", tolerance=tol),
+            cmp("||a_d(t)|| <= rho(t) between samples (worst margin)", "eq. (TV cons coupled)", self.min_ball_margin,
+                ">=", 0.0, key="ball_inter_sample", tolerance=tol),
+            cmp("thrust T(t) >= delta (minimum, inter-sample)", "eq. (constraint), eq. (R(t))", self.min_thrust, ">=",
+                self.delta, key="thrust_min", tolerance=tol),
+            cmp("thrust T(t) <= T_max (maximum, inter-sample)", "eq. (constraint)", self.max_thrust, "<=", self.T_max,
+                key="thrust_max", tolerance=tol),
         )
 
     def summary(self) -> dict[str, Any]:
@@ -314,33 +474,16 @@ def simulate_outer_loop(
     cert = mpc.certificate
     model = cert.model
     h, gamma = model.h, model.gamma
-    F = cert.polytope.rows
     t_start = time.perf_counter()
 
-    xs = np.empty((K + 1, STATE_DIM))
-    us = np.empty((K, 3))
-    xs[0] = x0
-    status: list[str] = []
-    raw: list[str] = []
-    fallback = np.zeros(K, dtype=bool)
-    solve_s = np.empty(K)
-    iters = np.empty(K, dtype=np.int64)
-    cost = np.empty(K)
     if disturbance is not None:
         disturbance.start(model, reference, K)
-    for k in range(K):
-        st = mpc.step(xs[k] if disturbance is None else disturbance.measure(k, xs[k]), k)
-        us[k] = st.u
-        status.append(st.status)
-        raw.append(st.raw_status)
-        fallback[k] = st.fallback
-        solve_s[k] = st.solve_s
-        iters[k] = st.iterations
-        cost[k] = st.cost
-        if disturbance is None:
-            xs[k + 1] = model.A_d @ xs[k] + model.B_d @ st.u
-        else:
-            xs[k + 1] = disturbance.step(k, xs[k], st.u)
+
+    def advance(k: int, x: FloatArray, u: FloatArray) -> FloatArray:
+        return model.A_d @ x + model.B_d @ u if disturbance is None else disturbance.step(k, x, u)
+
+    log = run_mpc(mpc, x0, K, advance, None if disturbance is None else disturbance.measure)
+    xs, us = log.x, log.u
 
     # exact inter-sample a_d(t), eq. (a(t) coupled)
     tau = np.linspace(0.0, h, S)
@@ -353,20 +496,12 @@ def simulate_outer_loop(
     t_fine = (h * np.arange(K)[:, None] + tau[None, :]).ravel()
     rho_fine = margin.rho(t_fine)
     radius = np.repeat(np.asarray(cert.rho_k[:K]), S)
-    gauge = np.max(np.abs(ad @ F.T), axis=1)
     thrust = np.linalg.norm(ad + reference.thrust_vector(t_fine), axis=1)
     if disturbance is not None:
         thrust = float(disturbance.thrust_gain) * thrust
-    stage = np.einsum("ij,jk,ik->i", xs[:K], cert.Q, xs[:K]) + np.einsum("ij,jk,ik->i", us, cert.R, us)
-    V = cert.terminal_cost(xs)
-    wall = time.perf_counter() - t_start
-    for arr in (xs, us, fallback, solve_s, iters, cost, ad, t_fine, rho_fine, radius, gauge, thrust, stage, V):
-        arr.setflags(write=False)
-    return SimulationResult(
-        controller=controller, backend=mpc.backend, t=h * np.arange(K + 1), x=xs, u=us,
-        status=tuple(status), raw_status=tuple(raw), fallback=fallback, solve_s=solve_s, iterations=iters, cost=cost,
-        stage=stage, V=V, t_fine=t_fine, a_d_fine=ad, rho_fine=rho_fine,
-        constraint_radius_fine=radius, polytope_gauge_fine=gauge, thrust_fine=thrust,
-        T_max=margin.T_max, delta=margin.delta, wall_s=wall,
+    return outer_loop_result(
+        log, mpc, controller=controller, t_fine=t_fine, a_d_fine=ad, rho_fine=rho_fine,
+        constraint_radius_fine=radius, thrust_fine=thrust, T_max=margin.T_max, delta=margin.delta,
+        wall_s=time.perf_counter() - t_start,
         extra={} if disturbance is None else {"disturbance": disturbance.describe()},
     )

@@ -54,7 +54,7 @@ from .inner_loop import (
 from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
 from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
 from .plots import plot_cascade
-from .quadrotor import QuadrotorParameters, RigidBodyState, yaw_rotation
+from .quadrotor import QuadrotorParameters, RigidBodyState
 from .reference import ReferenceTrajectory
 from .simulate import SimulationResult, outer_loop_result, run_length, run_mpc
 from .so3 import _mtm, attitude_errors, rotation_angle
@@ -126,15 +126,11 @@ class InitialCondition:
 
     @classmethod
     def from_scenario(cls, scenario: Any) -> InitialCondition:
-        """The ``[simulation]`` section of a scenario (keys ``initial_*``)."""
-        sim = scenario.values["simulation"]
-        yaw = sim["initial_yaw"]
-        psi = float(scenario.reference().yaw(0.0)[0]) if yaw is None else float(yaw)
-        body = RigidBodyState(
-            p=sim["initial_position"], v=sim["initial_velocity"], R=yaw_rotation(psi),
-            omega=sim["initial_angular_velocity"],
-        )
-        return cls(body)
+        """The ``[simulation]`` section of a scenario: :meth:`Scenario.initial_condition`, kept for compatibility."""
+        initial = scenario.initial_condition()
+        if not isinstance(initial, cls):
+            raise InvalidParameterError(f"scenario.initial_condition() must give an {cls.__name__}; got {initial!r}.")
+        return initial
 
     def error_state(self, reference: Any) -> FloatArray:
         r"""The MPC's measured :math:`x_0 = [\bar p(0) - p(0),\ \bar v(0) - v(0),\ a_d(0),\ \eta(0)]`."""
@@ -677,15 +673,10 @@ def simulate_cascade(
     vehicle = scenario.vehicle()
     reference = scenario.reference()
     margin = scenario.margin()
-    sim = scenario.values["simulation"]
-    inner = scenario.values["inner_loop"]
-    if gains is None:
-        gains = AttitudeGains.proportional(
-            vehicle.J, omega_factor=inner["K_omega_factor"], attitude_factor=inner["K_R_factor"], k=inner["k"]
-        )
-    M = sim["substeps"] if substeps is None else substeps
-    initial = InitialCondition.from_scenario(scenario) if x_initial is None else x_initial
-    h = scenario.values["outer_loop"]["h"]
+    gains = scenario.attitude_gains() if gains is None else gains
+    M = scenario.rk4_substeps() if substeps is None else substeps
+    initial = scenario.initial_condition() if x_initial is None else x_initial
+    h = scenario.model().h
     steps = None
     if duration is not None:
         dur = as_scalar("duration", duration, positive=True)

@@ -279,7 +279,6 @@ class Scenario:
         """
         import numpy as np
 
-        from .cascade import AttitudeGains, InitialCondition
         from .errors import ExpressionError
 
         self.polytope()
@@ -320,15 +319,45 @@ class Scenario:
                 f"{self.source}: reference: the body rate or the torque of the reference is not finite at "
                 f"t = {t_bad!r}. Change reference.position or reference.yaw."
             )
-        inner = self.values["inner_loop"]
-        self._once(
+        self.attitude_gains()
+        self._once("initial", self._initial_condition, "simulation")
+
+    def _initial_condition(self) -> Any:
+        from .cascade import InitialCondition
+        from .quadrotor import RigidBodyState, yaw_rotation
+
+        sim = self.values["simulation"]
+        yaw = sim["initial_yaw"]
+        psi = float(self.reference().yaw(0.0)[0]) if yaw is None else float(yaw)
+        body = RigidBodyState(
+            p=sim["initial_position"], v=sim["initial_velocity"], R=yaw_rotation(psi),
+            omega=sim["initial_angular_velocity"],
+        )
+        return InitialCondition(body)
+
+    def initial_condition(self) -> Any:
+        """The :class:`~mpccert.cascade.InitialCondition` of ``[simulation]`` (keys ``initial_*``).
+
+        The heading defaults to :math:`\bar\psi(0)`; :math:`a_d(0) = \eta(0) = 0`.
+        """
+        return self._once("initial", self._initial_condition, "simulation")
+
+    def attitude_gains(self) -> Any:
+        """The :class:`~mpccert.inner_loop.AttitudeGains` of ``[inner_loop]`` (proportional to ``J``)."""
+        from .inner_loop import AttitudeGains
+
+        inner, J = self.values["inner_loop"], self.vehicle().J
+        return self._once(
             "gains",
             lambda: AttitudeGains.proportional(
-                vehicle.J, omega_factor=inner["K_omega_factor"], attitude_factor=inner["K_R_factor"], k=inner["k"]
+                J, omega_factor=inner["K_omega_factor"], attitude_factor=inner["K_R_factor"], k=inner["k"]
             ),
             "inner_loop",
         )
-        self._once("initial", lambda: InitialCondition.from_scenario(self), "simulation")
+
+    def rk4_substeps(self) -> int:
+        """``simulation.substeps``: RK4 steps per MPC sample of the cascade."""
+        return int(self.values["simulation"]["substeps"])
 
     def model(self) -> Any:
         """The :class:`~mpccert.model.OuterLoopModel` of ``[vehicle]`` and ``[outer_loop]``."""

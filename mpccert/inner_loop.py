@@ -16,6 +16,7 @@ See ``docs/cascade.md`` for the derivations.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -23,9 +24,9 @@ import numpy.typing as npt
 from ._validation import as_float_array, as_scalar, as_square_psd
 from .errors import DimensionError, InvalidParameterError
 from .model import filter_coefficients
-from .quadrotor import QuadrotorParameters
+from .quadrotor import QuadrotorParameters, _passive_torques, _PlantCoefficients, _rigid_body_field
 from .reference import ReferenceTrajectory
-from .so3 import _cross, _heading_jet, _mtm, _mtv, _mv
+from .so3 import _c_cross, _c_mtv, _c_mv, _components, _cross, _heading_jet, _mtm, _mtv, _mv, _stack
 
 __all__ = [
     "AttitudeGains",
@@ -348,23 +349,86 @@ def attitude_torque(
     w, v, wb, vb, taub, wd, wd1 = (
         np.asarray(x, dtype=np.float64) for x in (omega, v, omega_bar, v_bar, tau_bar, omega_d, omega_d_dot)
     )
-    veh = vehicle
-    J, A, C, tg = veh.J, veh.A, veh.C, veh.tau_g
-    Rt = _mtm(Rb, R)
-    Re = _mtm(Rd, Rt)
-    RtT_wb = _mtv(Rt, wb)
-    ReT_wd = _mtv(Re, wd)
-    we = w - RtT_wb - ReT_wd
-    Jw = _mv(J, w)
-    Jwb = _mv(J, wb)
-    ref_rate = _mv(veh.J_inv, _cross(Jwb, wb) - tg - _mv(A, _mtv(Rb, vb)) - _mv(C, wb) + taub)
-    bracket = (_cross(w, RtT_wb) - _mtv(Rt, _cross(wb, wb))) + _cross(we, ReT_wd) - _mtv(Re, wd1)
-    return (
-        attitude_feedback(gains, Re, we)
-        - _cross(Jw, w) + tg + _mv(A, _mtv(R, v)) + _mv(C, w)
-        + _mv(J, _mtv(Rt, ref_rate))
-        - _mv(J, bracket)
-    )
+    for name, arr in (("R", R), ("R_bar", Rb), ("R_d", Rd)):
+        if arr.shape[-2:] != (3, 3):
+            raise DimensionError(f"{name}: expected shape (..., 3, 3) but found {arr.shape}.")
+    for name, arr in (("omega", w), ("v", v), ("omega_bar", wb), ("v_bar", vb), ("tau_bar", taub),
+                      ("omega_d", wd), ("omega_d_dot", wd1)):
+        if arr.shape[-1:] != (3,):
+            raise DimensionError(f"{name}: expected shape (..., 3) but found {arr.shape}.")
+    Rdes = Rb @ Rd
+    W = _world_vectors(vehicle, Rb, wb, vb, taub, Rdes, wd, wd1)
+    co = vehicle._coefficients
+    Rc, wc = _components(R, matrix=True), _components(w)
+    passive = _passive_torques(co, _components(v), Rc, wc)
+    return _stack(_torque_law(co, _GainLists(gains), Rc, wc, _components(Rdes, matrix=True), _components(W), passive))
+
+
+def _world_vectors(
+    veh: QuadrotorParameters, Rb: FloatArray, wb: FloatArray, vb: FloatArray, taub: FloatArray,
+    Rdes: FloatArray, wd: FloatArray, wd1: FloatArray,
+) -> FloatArray:
+    r"""``(..., 12)``: :math:`\bar R\bar\omega`, :math:`R_{des}\omega_d`, :math:`\bar R\bar\zeta`, :math:`R_{des}\dot\omega_d`.
+
+    :math:`\bar\zeta = J^{-1}(S(J\bar\omega)\bar\omega - \tau_g - A\bar R^\top\bar v - C\bar\omega + \bar\tau)`
+    is the plant's angular acceleration on the reference
+    (:meth:`QuadrotorParameters.angular_acceleration`), the bracket of eq. (tau).
+    """
+    zeta = veh.angular_acceleration(vb, Rb, wb, taub)
+    return np.concatenate([_mv(Rb, wb), _mv(Rdes, wd), _mv(Rb, zeta), _mv(Rdes, wd1)], axis=-1)
+
+
+class _GainLists:
+    """:class:`AttitudeGains` as nested lists (for the component form)."""
+
+    __slots__ = ("K_omega", "K_R", "k")
+
+    def __init__(self, gains: AttitudeGains) -> None:
+        self.K_omega = gains.K_omega.tolist()
+        self.K_R = gains.K_R.tolist()
+        self.k = gains.k.tolist()
+
+
+def _torque_law(
+    co: _PlantCoefficients, gk: _GainLists, R9: Any, w: Any, Rdes9: Any, W: Any, passive: Any
+) -> tuple[Any, Any, Any]:
+    r"""Eq. (tau) in component form: the one implementation (:func:`attitude_torque` and the RK4 field).
+
+    With :math:`\tilde R^\top = R^\top\bar R` and :math:`R_e^\top = R^\top R_{des}`
+    the law applies :math:`\tilde R^\top`, :math:`R_e^\top` to the world-frame
+    vectors ``W`` (:func:`_world_vectors`), and
+    :math:`(S(\omega)\tilde R^\top - \tilde R^\top S(\bar\omega))\bar\omega = \omega\times\tilde R^\top\bar\omega`
+    (:math:`S(\bar\omega)\bar\omega = 0`).  Term by term, no cancellation
+    against the plant: the plant's own terms ``passive``
+    (:func:`~mpccert.quadrotor._passive_torques`) are cancelled explicitly.
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R9
+    w0, w1, w2 = w
+    # R~^T w_bar, R_e^T w_d, R~^T zeta_bar, R_e^T w_d_dot
+    b0, b1, b2 = _c_mtv(R9, W[0], W[1], W[2])
+    c0, c1, c2 = _c_mtv(R9, W[3], W[4], W[5])
+    z0, z1, z2 = _c_mtv(R9, W[6], W[7], W[8])
+    q0, q1, q2 = _c_mtv(R9, W[9], W[10], W[11])
+    # the entries of R_e = R_des^T R that sum_i k_i e_i x (R_e^T e_i) needs
+    d00, d01, d02, d10, d11, d12, d20, d21, d22 = Rdes9
+    e01 = d00 * r01 + d10 * r11 + d20 * r21
+    e02 = d00 * r02 + d10 * r12 + d20 * r22
+    e10 = d01 * r00 + d11 * r10 + d21 * r20
+    e12 = d01 * r02 + d11 * r12 + d21 * r22
+    e20 = d02 * r00 + d12 * r10 + d22 * r20
+    e21 = d02 * r01 + d12 * r11 + d22 * r21
+    we0, we1, we2 = w0 - b0 - c0, w1 - b1 - c1, w2 - b2 - c2     # omega_e
+    k1, k2, k3 = gk.k
+    f0, f1, f2 = _c_mv(gk.K_omega, we0, we1, we2)
+    g0, g1, g2 = _c_mv(gk.K_R, k2 * e12 - k3 * e21, k3 * e20 - k1 * e02, k1 * e01 - k2 * e10)
+    (gy0, gy1, gy2), (a0, a1, a2), (cw0, cw1, cw2) = passive    # S(J w) w, A R^T v, C w
+    x0, x1, x2 = _c_cross(w0, w1, w2, b0, b1, b2)                # (S(w)R~^T - R~^T S(w_bar)) w_bar
+    h0, h1, h2 = _c_cross(we0, we1, we2, c0, c1, c2)             # S(w_e) R_e^T w_d
+    j0, j1, j2 = _c_mv(co.J, z0 - x0 - h0 + q0, z1 - x1 - h1 + q1, z2 - x2 - h2 + q2)
+    t0, t1, t2 = co.tau_g
+    return (-f0 + g0 - gy0 + t0 + a0 + cw0 + j0,
+            -f1 + g1 - gy1 + t1 + a1 + cw1 + j1,
+            -f2 + g2 - gy2 + t2 + a2 + cw2 + j2)
 
 
 # ----------------------------------------------------------------------------- the fused closed-loop field
@@ -383,13 +447,8 @@ class _Interval:
         self, sp: InnerLoopSetpoint, traj: ReferenceTrajectory, sl: slice, veh: QuadrotorParameters
     ) -> None:
         Rb, wb, vb, taub = traj.rotation[sl], traj.angular_velocity[sl], traj.velocity[sl], traj.torque[sl]
-        Jwb = wb @ veh.J.T
-        zeta = (np.cross(Jwb, wb) - veh.tau_g - np.einsum("nji,nj->ni", Rb, vb) @ veh.A.T
-                - wb @ veh.C.T + taub) @ veh.J_inv.T
         Rdes = sp.R_des
-        W = np.concatenate(
-            [_mv(Rb, wb), _mv(Rdes, sp.omega_d), _mv(Rb, zeta), _mv(Rdes, sp.omega_d_dot)], axis=1
-        )
+        W = _world_vectors(veh, Rb, wb, vb, taub, Rdes, sp.omega_d, sp.omega_d_dot)
         self.T = sp.thrust.tolist()
         self.Rdes = Rdes.reshape(-1, 9).tolist()
         self.W = W.tolist()
@@ -399,89 +458,24 @@ class _Rates:
     r"""The closed-loop vector field of plant eq. (dynamics) + law eq. (tau), on Python floats.
 
     The hot path of :func:`run_cascade`: 50 000 evaluations for a 25 s run,
-    where small-array numpy calls would dominate.  It evaluates eq. (tau) and
-    eq. (angularvalocity) term by term (no cancellation between them), using
-    :math:`\tilde R^\top = R^\top\bar R` and :math:`R_e^\top = R^\top R_{des}`
-    to apply :math:`\tilde R^\top`, :math:`R_e^\top` to world-frame vectors, and
-    :math:`(S(\omega)\tilde R^\top - \tilde R^\top S(\bar\omega))\bar\omega = \omega\times\tilde R^\top\bar\omega`
-    (:math:`S(\bar\omega)\bar\omega = 0`).  ``tests/test_cascade.py`` checks
-    it against :func:`attitude_torque` and :meth:`QuadrotorParameters.derivative`.
+    where small-array numpy calls would dominate.  It runs the same component-form
+    functions as :func:`attitude_torque` (:func:`_torque_law`) and
+    :meth:`QuadrotorParameters.derivative` (``_rigid_body_field``) on Python
+    floats, so the formulas exist once.
     """
 
+    __slots__ = ("co", "gk")
+
     def __init__(self, veh: QuadrotorParameters, gains: AttitudeGains) -> None:
-        self.J = veh.J.tolist()
-        self.Ji = veh.J_inv.tolist()
-        self.A = veh.A.tolist()
-        self.C = veh.C.tolist()
-        self.Kw = gains.K_omega.tolist()
-        self.KR = gains.K_R.tolist()
-        self.k = gains.k.tolist()
-        self.tg = veh.tau_g.tolist()
-        self.g = float(veh.g)
-        self.d = veh.drag.tolist()
+        self.co = veh._coefficients
+        self.gk = _GainLists(gains)
 
     def __call__(self, y: FloatArray, T: float, Rd: list[float], W: list[float]) -> tuple[FloatArray, list[float]]:
-        p0, p1, p2, v0, v1, v2, r00, r01, r02, r10, r11, r12, r20, r21, r22, w0, w1, w2 = y.tolist()
-
-        def mv(M: list[list[float]], x0: float, x1: float, x2: float) -> tuple[float, float, float]:
-            a, b, c = M
-            return (a[0] * x0 + a[1] * x1 + a[2] * x2, b[0] * x0 + b[1] * x1 + b[2] * x2,
-                    c[0] * x0 + c[1] * x1 + c[2] * x2)
-
-        def rt(x0: float, x1: float, x2: float) -> tuple[float, float, float]:  # R^T x
-            return (r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2,
-                    r02 * x0 + r12 * x1 + r22 * x2)
-
-        def cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
-            return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-
-        # R~^T w_bar, R_e^T w_d, R~^T zeta_bar, R_e^T w_d_dot, R^T v
-        b0, b1, b2 = rt(W[0], W[1], W[2])
-        c0, c1, c2 = rt(W[3], W[4], W[5])
-        z0, z1, z2 = rt(W[6], W[7], W[8])
-        q0, q1, q2 = rt(W[9], W[10], W[11])
-        u0, u1, u2 = rt(v0, v1, v2)
-        # R_e = R_des^T R
-        d00, d01, d02, d10, d11, d12, d20, d21, d22 = Rd
-        e00 = d00 * r00 + d10 * r10 + d20 * r20
-        e01 = d00 * r01 + d10 * r11 + d20 * r21
-        e02 = d00 * r02 + d10 * r12 + d20 * r22
-        e10 = d01 * r00 + d11 * r10 + d21 * r20
-        e12 = d01 * r02 + d11 * r12 + d21 * r22
-        e20 = d02 * r00 + d12 * r10 + d22 * r20
-        e21 = d02 * r01 + d12 * r11 + d22 * r21
-        # omega_e and sum_i k_i e_i x (R_e^T e_i)
-        we0, we1, we2 = w0 - b0 - c0, w1 - b1 - c1, w2 - b2 - c2
-        k1, k2, k3 = self.k
-        s0 = k2 * e12 - k3 * e21
-        s1 = k3 * e20 - k1 * e02
-        s2 = k1 * e01 - k2 * e10
-        f0, f1, f2 = mv(self.Kw, we0, we1, we2)
-        g0, g1, g2 = mv(self.KR, s0, s1, s2)
-        Jw0, Jw1, Jw2 = mv(self.J, w0, w1, w2)
-        gy0, gy1, gy2 = cross(Jw0, Jw1, Jw2, w0, w1, w2)          # S(J w) w
-        a0, a1, a2 = mv(self.A, u0, u1, u2)                        # A R^T v
-        cw0, cw1, cw2 = mv(self.C, w0, w1, w2)                     # C w
-        x0, x1, x2 = cross(w0, w1, w2, b0, b1, b2)                 # (S(w)R~^T - R~^T S(w_bar)) w_bar
-        h0, h1, h2 = cross(we0, we1, we2, c0, c1, c2)              # S(w_e) R_e^T w_d
-        j0, j1, j2 = mv(self.J, z0 - x0 - h0 + q0, z1 - x1 - h1 + q1, z2 - x2 - h2 + q2)
-        t0, t1, t2 = self.tg
-        tau0 = -f0 + g0 - gy0 + t0 + a0 + cw0 + j0
-        tau1 = -f1 + g1 - gy1 + t1 + a1 + cw1 + j1
-        tau2 = -f2 + g2 - gy2 + t2 + a2 + cw2 + j2
-        # plant, eq. (angularvalocity)
-        wd0, wd1, wd2 = mv(self.Ji, gy0 - t0 - a0 - cw0 + tau0, gy1 - t1 - a1 - cw1 + tau1, gy2 - t2 - a2 - cw2 + tau2)
-        dx, dy, dz = self.d
-        out = np.array([
-            v0, v1, v2,
-            -T * r02 - dx * v0, -T * r12 - dy * v1, self.g - T * r22 - dz * v2,
-            # row a of R S(w) is (row a of R) x w
-            r01 * w2 - r02 * w1, r02 * w0 - r00 * w2, r00 * w1 - r01 * w0,
-            r11 * w2 - r12 * w1, r12 * w0 - r10 * w2, r10 * w1 - r11 * w0,
-            r21 * w2 - r22 * w1, r22 * w0 - r20 * w2, r20 * w1 - r21 * w0,
-            wd0, wd1, wd2,
-        ])
-        return out, [tau0, tau1, tau2]
+        c = y.tolist()
+        v, R9, w = c[3:6], c[6:15], c[15:18]
+        passive = _passive_torques(self.co, v, R9, w)
+        tau = _torque_law(self.co, self.gk, R9, w, Rd, W, passive)
+        return np.array(_rigid_body_field(self.co, v, R9, w, T, tau, passive)), list(tau)
 
 
 _EYE_3_HALVES = 1.5 * np.eye(3)

@@ -39,7 +39,7 @@ import numpy.typing as npt
 
 from ._validation import as_drag, as_float_array, as_scalar, as_square_psd
 from .errors import DimensionError, InvalidParameterError
-from .so3 import orthonormalize, rotation_angle, skew, vee, yaw_rotation
+from .so3 import _c_cross, _c_mtv, _c_mv, _components, _stack, orthonormalize, rotation_angle, skew, vee, yaw_rotation
 
 __all__ = [
     "QuadrotorParameters",
@@ -74,6 +74,68 @@ def _matrix3(name: str, value: Any) -> FloatArray:
 def _readonly(arr: FloatArray) -> FloatArray:
     arr.setflags(write=False)
     return arr
+
+
+# ----------------------------------------------------------------------------- the vector field, once
+class _PlantCoefficients:
+    """The parameters of eq. (dynamics) as Python floats and nested lists (for the component form)."""
+
+    __slots__ = ("J", "J_inv", "A", "C", "tau_g", "g", "drag")
+
+    def __init__(self, par: "QuadrotorParameters") -> None:
+        self.J = par.J.tolist()
+        self.J_inv = par.J_inv.tolist()
+        self.A = par.A.tolist()
+        self.C = par.C.tolist()
+        self.tau_g = par.tau_g.tolist()
+        self.g = float(par.g)
+        self.drag = par.drag.tolist()
+
+
+def _passive_torques(co: _PlantCoefficients, v: Any, R9: Any, w: Any) -> tuple[Any, Any, Any]:
+    r"""The torques of eq. (angularvalocity) other than :math:`\tau`, in component form.
+
+    Returns ``(S(Jω)ω, A Rᵀv, Cω)``, each a 3-tuple: the plant adds
+    :math:`S(J\omega)\omega - \tau_g - AR^\top v - C\omega`, the law eq. (tau)
+    cancels them.
+    """
+    w0, w1, w2 = w
+    Jw = _c_mv(co.J, w0, w1, w2)
+    gyro = _c_cross(*Jw, w0, w1, w2)
+    body_v = _c_mtv(R9, *v)
+    return gyro, _c_mv(co.A, *body_v), _c_mv(co.C, w0, w1, w2)
+
+
+def _angular_acceleration(co: _PlantCoefficients, passive: Any, tau: Any) -> tuple[Any, Any, Any]:
+    r""":math:`\dot\omega = J^{-1}(S(J\omega)\omega - \tau_g - AR^\top v - C\omega + \tau)`, component form."""
+    (gy0, gy1, gy2), (a0, a1, a2), (c0, c1, c2) = passive
+    t0, t1, t2 = co.tau_g
+    tau0, tau1, tau2 = tau
+    return _c_mv(co.J_inv, gy0 - t0 - a0 - c0 + tau0, gy1 - t1 - a1 - c1 + tau1, gy2 - t2 - a2 - c2 + tau2)
+
+
+def _rigid_body_field(
+    co: _PlantCoefficients, v: Any, R9: Any, w: Any, T: Any, tau: Any, passive: Any
+) -> tuple[Any, ...]:
+    r"""The 18 components of :math:`(\dot p, \dot v, \dot R, \dot\omega)`, eq. (dynamics): the one implementation.
+
+    :meth:`QuadrotorParameters.derivative` (numpy arrays) and the cascade's
+    RK4 field (Python floats) both evaluate it.
+    """
+    v0, v1, v2 = v
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R9
+    w0, w1, w2 = w
+    dx, dy, dz = co.drag
+    wd0, wd1, wd2 = _angular_acceleration(co, passive, tau)
+    return (
+        v0, v1, v2,
+        -T * r02 - dx * v0, -T * r12 - dy * v1, co.g - T * r22 - dz * v2,
+        # row a of R S(w) is (row a of R) x w
+        r01 * w2 - r02 * w1, r02 * w0 - r00 * w2, r00 * w1 - r01 * w0,
+        r11 * w2 - r12 * w1, r12 * w0 - r10 * w2, r10 * w1 - r11 * w0,
+        r21 * w2 - r22 * w1, r22 * w0 - r20 * w2, r20 * w1 - r21 * w0,
+        wd0, wd1, wd2,
+    )
 
 
 # ----------------------------------------------------------------------------- parameters
@@ -147,6 +209,7 @@ class QuadrotorParameters:
         set_(self, "T_max", T_max)
         set_(self, "J_inv", _readonly(np.linalg.inv(J)))
         set_(self, "D", _readonly(np.diag(drag)))
+        set_(self, "_coefficients", _PlantCoefficients(self))
 
     @classmethod
     def paper(cls) -> QuadrotorParameters:
@@ -202,12 +265,35 @@ class QuadrotorParameters:
                 raise DimensionError(f"{name}: expected shape (..., 3) but found {arr.shape}.")
         if R.shape[-2:] != (3, 3):
             raise DimensionError(f"R: expected shape (..., 3, 3) but found {R.shape}.")
-        v_dot = self.g * Z_G - T[..., None] * R[..., :, 2] - self.drag * v
-        R_dot = R @ skew(w)
-        Jw = w @ self.J.T
-        body_v = np.einsum("...ji,...j->...i", R, v)  # R^T v
-        rhs = np.cross(Jw, w) - self.tau_g - body_v @ self.A.T - w @ self.C.T + tau
-        return v.copy(), v_dot, R_dot, rhs @ self.J_inv.T
+        vc, Rc, wc = _components(v), _components(R, matrix=True), _components(w)
+        passive = _passive_torques(self._coefficients, vc, Rc, wc)
+        out = _rigid_body_field(self._coefficients, vc, Rc, wc, T, _components(tau), passive)
+        return v.copy(), _stack(out[3:6]), _stack(out[6:15], (3, 3)), _stack(out[15:18])
+
+    def angular_acceleration(
+        self, v: npt.ArrayLike, R: npt.ArrayLike, omega: npt.ArrayLike, tau: npt.ArrayLike
+    ) -> FloatArray:
+        r""":math:`\dot\omega = J^{-1}(S(J\omega)\omega - \tau_g - AR^\top v - C\omega + \tau)`, eq. (angularvalocity).
+
+        The last output of :meth:`derivative`, alone.
+
+        Parameters
+        ----------
+        v, omega, tau : (..., 3) array_like
+        R : (..., 3, 3) array_like
+
+        Returns
+        -------
+        (..., 3) ndarray
+        """
+        v, R, w, tau = (np.asarray(x, dtype=np.float64) for x in (v, R, omega, tau))
+        for name, arr in (("v", v), ("omega", w), ("tau", tau)):
+            if arr.shape[-1:] != (3,):
+                raise DimensionError(f"{name}: expected shape (..., 3) but found {arr.shape}.")
+        if R.shape[-2:] != (3, 3):
+            raise DimensionError(f"R: expected shape (..., 3, 3) but found {R.shape}.")
+        vc, Rc, wc, tc = _components(v), _components(R, matrix=True), _components(w), _components(tau)
+        return _stack(_angular_acceleration(self._coefficients, _passive_torques(self._coefficients, vc, Rc, wc), tc))
 
 
 # ----------------------------------------------------------------------------- state

@@ -25,6 +25,7 @@ equilibrium, and the batched, differentiated construction is numpy
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -231,6 +232,44 @@ def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
         return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
     return np.cross(a, b)
 
+
+
+# ----------------------------------------------------------------------------- component form
+# The closed-loop formulas (plant eq. (dynamics), law eq. (tau)) are written once, on 3-vectors
+# given by their components: Python floats in the cascade's hot path, numpy arrays of any common
+# shape for the batched public functions.  A matrix argument ``M`` is a nested list (or tuple) of
+# rows; an attitude ``R9`` is its nine entries in row-major order.
+def _c_mv(M: Any, x0: Any, x1: Any, x2: Any) -> tuple[Any, Any, Any]:
+    """``M x``."""
+    a, b, c = M
+    return (a[0] * x0 + a[1] * x1 + a[2] * x2, b[0] * x0 + b[1] * x1 + b[2] * x2,
+            c[0] * x0 + c[1] * x1 + c[2] * x2)
+
+
+def _c_mtv(R9: Any, x0: Any, x1: Any, x2: Any) -> tuple[Any, Any, Any]:
+    """``Rᵀ x``."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R9
+    return (r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2,
+            r02 * x0 + r12 * x1 + r22 * x2)
+
+
+def _c_cross(a0: Any, a1: Any, a2: Any, b0: Any, b1: Any, b2: Any) -> tuple[Any, Any, Any]:
+    """``a × b``."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+def _components(x: FloatArray, matrix: bool = False) -> tuple[FloatArray, ...]:
+    """The components of ``(..., n)``, or of ``(..., 3, 3)`` in row-major order if ``matrix``, as a tuple."""
+    if matrix:
+        return tuple(x[..., i, j] for i in range(3) for j in range(3))
+    return tuple(x[..., i] for i in range(x.shape[-1]))
+
+
+def _stack(comps: Any, shape: tuple[int, ...] = (3,)) -> FloatArray:
+    """Inverse of :func:`_components`: broadcast the components and stack them into ``(..., *shape)``."""
+    arrs = np.broadcast_arrays(*(np.asarray(c, dtype=np.float64) for c in comps))
+    out = np.stack(arrs, axis=-1)
+    return out.reshape(out.shape[:-1] + shape)
 
 
 # ----------------------------------------------------------------------------- attitude errors

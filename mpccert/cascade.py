@@ -143,6 +143,13 @@ class InitialCondition:
 
 
 # ----------------------------------------------------------------------------- result
+def _delegated(name: str, doc: str = "") -> Any:
+    """A read-only property returning ``self.outer.<name>``, documented as :class:`SimulationResult` documents it."""
+    source = getattr(SimulationResult, name, None)
+    text = doc or (source.__doc__ if isinstance(source, property) else "") or name
+    return property(lambda self: getattr(self.outer, name), doc=f"{text} (From :attr:`outer`.)")
+
+
 @dataclass(frozen=True, eq=False)
 class CascadeResult:
     r"""A closed-loop run of the full cascade.
@@ -227,71 +234,24 @@ class CascadeResult:
     initial: InitialCondition
     wall_s: float
 
-    # ------------------------------------------------------------ delegated outer-loop figures
-    @property
-    def controller(self) -> str:
-        """The controller label (``"c-mpc"``, ``"d-mpc"``, ``"baseline"``)."""
-        return self.outer.controller
-
-    @property
-    def rmse(self) -> FloatArray:
-        r"""RMSE of :math:`\tilde p = \bar p - p` per axis over the samples :math:`t_k` [m]."""
-        return self.outer.rmse
-
-    @property
-    def rmse_combined(self) -> float:
-        r""":math:`\|\text{rmse}\|_2` [m], the paper's "Comb. RMSE"."""
-        return self.outer.rmse_combined
-
-    @property
-    def min_polytope_margin(self) -> float:
-        r""":math:`\min_t[\rho_{0|k} - \max_j|f_j^\top a_d(t)|]`, inter-sample (Lemma 1)."""
-        return self.outer.min_polytope_margin
-
-    @property
-    def min_ball_margin(self) -> float:
-        r""":math:`\min_t[\rho(t) - \|a_d(t)\|]`, inter-sample (eq. TV cons coupled)."""
-        return self.outer.min_ball_margin
-
-    @property
-    def min_thrust(self) -> float:
-        r""":math:`\min_t T(t)` on the half-step grid [m/s²]."""
-        return self.outer.min_thrust
-
-    @property
-    def max_thrust(self) -> float:
-        r""":math:`\max_t T(t)` on the half-step grid [m/s²]."""
-        return self.outer.max_thrust
+    # ------------------------------------------------------------ outer-loop figures, from :attr:`outer`
+    controller = _delegated("controller", 'The controller label (``"c-mpc"``, ``"d-mpc"``, ``"baseline"``).')
+    rmse = _delegated("rmse")
+    rmse_combined = _delegated("rmse_combined")
+    min_polytope_margin = _delegated("min_polytope_margin")
+    min_ball_margin = _delegated("min_ball_margin")
+    min_thrust = _delegated("min_thrust", r":math:`\min_t T(t)` on the half-step grid [m/s²].")
+    max_thrust = _delegated("max_thrust", r":math:`\max_t T(t)` on the half-step grid [m/s²].")
+    max_cost_increase = _delegated("max_cost_increase")
+    fallbacks = _delegated("fallbacks")
+    inaccurate = _delegated("inaccurate")
+    status = _delegated("status", "Solver status per MPC step.")
+    solve_s = _delegated("solve_s", "MPC solve time per step [s].")
 
     @property
     def thrust_margins(self) -> tuple[float, float]:
         r"""``(min_t T − δ, T_max − max_t T)``: the room left in the thrust band [m/s²] (paper note 45)."""
         return self.outer.min_thrust - self.outer.delta, self.outer.T_max - self.outer.max_thrust
-
-    @property
-    def max_cost_increase(self) -> float:
-        r"""The largest :math:`J^*(x_{k+1}) - J^*(x_k)` along the run."""
-        return self.outer.max_cost_increase
-
-    @property
-    def fallbacks(self) -> int:
-        """Number of MPC steps that used the fallback :math:`\\mathrm{sat}(Kx_k)`."""
-        return self.outer.fallbacks
-
-    @property
-    def inaccurate(self) -> int:
-        """Number of MPC steps whose solver status was not optimal."""
-        return self.outer.inaccurate
-
-    @property
-    def status(self) -> tuple[str, ...]:
-        """Solver status per MPC step."""
-        return self.outer.status
-
-    @property
-    def solve_s(self) -> FloatArray:
-        """MPC solve time per step [s]."""
-        return self.outer.solve_s
 
     @property
     def median_solve_ms(self) -> float:

@@ -336,7 +336,7 @@ class Scenario:
         return InitialCondition(body)
 
     def initial_condition(self) -> Any:
-        """The :class:`~mpccert.cascade.InitialCondition` of ``[simulation]`` (keys ``initial_*``).
+        r"""The :class:`~mpccert.cascade.InitialCondition` of ``[simulation]`` (keys ``initial_*``).
 
         The heading defaults to :math:`\bar\psi(0)`; :math:`a_d(0) = \eta(0) = 0`.
         """

@@ -48,7 +48,7 @@ def run_length(mpc: TrackingMPC, steps: int | None) -> int:
 
 @dataclass(frozen=True, eq=False)
 class MPCLog:
-    """What :func:`run_mpc` records, step by step.
+    r"""What :func:`run_mpc` records, step by step.
 
     Attributes
     ----------
@@ -146,7 +146,7 @@ def outer_loop_result(
     wall_s: float,
     extra: dict[str, Any],
 ) -> SimulationResult:
-    """A :class:`SimulationResult` from a :class:`MPCLog` and the inter-sample signals (arrays made read-only).
+    r"""A :class:`SimulationResult` from a :class:`MPCLog` and the inter-sample signals (arrays made read-only).
 
     The polytope gauge :math:`\max_j|f_j^\top a_d(t)|`, the stage cost and
     the terminal cost :math:`V(x_k)` are computed here, once for both simulations.

@@ -339,3 +339,46 @@ def test_full_run_with_the_cvxpy_back_end(paper, x_rest, run_rest):
     failed = [(c.name, c.value, c.bound) for c in r.checks() if not c.holds]
     assert not failed
     assert r.rmse_combined == pytest.approx(run_rest.rmse_combined, rel=1e-4)
+
+
+# ----------------------------------------------------------------------------- one thrust rule, one loop
+def test_thrust_rule_is_delta_le_T_le_T_max_with_an_absolute_tolerance(run_rest):
+    """Paper note 45: T(t) >= delta (not 0) and T(t) <= T_max; the tolerance is absolute [m/s^2]."""
+    import dataclasses
+
+    checks = {c.key: c for c in run_rest.constraint_checks(1e-6)}
+    assert checks["thrust_min"].bound == run_rest.delta > 0
+    assert checks["thrust_max"].bound == run_rest.T_max
+    assert checks["thrust_min"].margin == pytest.approx(run_rest.min_thrust - run_rest.delta)
+    # a thrust between 0 and delta satisfies eq. (constraint) but not the design's promise: it fails
+    low = run_rest.thrust_fine.copy()
+    low[3] = 0.5 * run_rest.delta
+    bad = dataclasses.replace(run_rest, thrust_fine=low)
+    c = {c.key: c for c in bad.checks()}["thrust_min"]
+    assert not c.holds and c.margin == pytest.approx(-0.5 * run_rest.delta)
+    # the tolerance is absolute: a shortfall of 1e-7 m/s^2 passes at 1e-6, fails at 1e-8
+    low[3] = run_rest.delta - 1e-7
+    near = dataclasses.replace(run_rest, thrust_fine=low)
+    assert {c.key: c for c in near.constraint_checks(1e-6)}["thrust_min"].holds
+    assert not {c.key: c for c in near.constraint_checks(1e-8)}["thrust_min"].holds
+
+
+def test_run_mpc_is_the_loop_it_says(mpc, x_rest):
+    """run_mpc: the controller sees measure(k, x_k), the plant is advance(k, x_k, u_k), K steps."""
+    from mpccert.simulate import run_mpc
+
+    seen, calls = [], []
+
+    def measure(k, x):
+        seen.append(k)
+        return 0.5 * x
+
+    def advance(k, x, u):
+        calls.append(k)
+        return x * 0.9
+
+    log = run_mpc(mpc, x_rest, 4, advance, measure)
+    assert seen == calls == [0, 1, 2, 3]
+    assert np.allclose(log.x[1:], x_rest * 0.9 ** np.arange(1, 5)[:, None])
+    assert np.allclose(log.u[0], mpc.step(0.5 * x_rest, 0).u)
+    assert len(log.status) == 4 and log.cost.shape == (4,)

@@ -117,8 +117,8 @@ def plot_cascade(results: Sequence[Any], out_dir: str | Path, *, dpi: int = 120)
     per axis and controller against :math:`\pm\rho(t)/\sqrt3`,
     :math:`\pm\rho(t)` and the controller's own radius
     :math:`\pm\rho_{0|k}/\sqrt3`, constant for the Baseline), ``cascade_attitude.png`` (attitude-error angle,
-    log scale) and ``cascade_thrust.png`` (:math:`T(t)` with 0 and
-    :math:`T_{\max}`).
+    log scale) and ``cascade_thrust.png`` (:math:`T(t)` with the checked band
+    :math:`\delta` and :math:`T_{\max}`).
 
     Parameters
     ----------
@@ -195,27 +195,27 @@ def plot_cascade(results: Sequence[Any], out_dir: str | Path, *, dpi: int = 120)
     paths.append(out / "cascade_acceleration.png")
     fig.savefig(paths[-1], dpi=dpi)
 
-    fig = figure((7.0, 3.5))
-    axa = fig.add_subplot()
-    for i, r in enumerate(results):
-        axa.semilogy(r.t, np.maximum(r.attitude_error, 1e-16), color=color(r, i), lw=1.0, label=r.controller)
-    axa.set_xlabel("t [s]")
-    axa.set_ylabel("angle of R_e [rad]")
-    axa.grid(True, lw=0.3)
-    axa.legend(fontsize=8)
-    paths.append(out / "cascade_attitude.png")
-    fig.savefig(paths[-1], dpi=dpi)
+    def one_axis(name: str, ylabel: str, draw: Any) -> None:
+        fig = figure((7.0, 3.5))
+        axa = fig.add_subplot()
+        draw(axa)
+        axa.set_xlabel("t [s]")
+        axa.set_ylabel(ylabel)
+        axa.grid(True, lw=0.3)
+        axa.legend(fontsize=8)
+        paths.append(out / name)
+        fig.savefig(paths[-1], dpi=dpi)
 
-    fig = figure((7.0, 3.5))
-    axa = fig.add_subplot()
-    for i, r in enumerate(results):
-        axa.plot(r.outer.t_fine, r.outer.thrust_fine, color=color(r, i), lw=0.9, label=r.controller)
-    axa.axhline(results[0].vehicle.T_max, color="k", lw=0.8, ls="--", label="T_max")
-    axa.axhline(0.0, color="k", lw=0.8)
-    axa.set_xlabel("t [s]")
-    axa.set_ylabel("T [m/s²]")
-    axa.grid(True, lw=0.3)
-    axa.legend(fontsize=8)
-    paths.append(out / "cascade_thrust.png")
-    fig.savefig(paths[-1], dpi=dpi)
+    def attitude(axa: Any) -> None:
+        for i, r in enumerate(results):
+            axa.semilogy(r.t, np.maximum(r.attitude_error, 1e-16), color=color(r, i), lw=1.0, label=r.controller)
+
+    def thrust(axa: Any) -> None:
+        for i, r in enumerate(results):
+            axa.plot(r.outer.t_fine, r.outer.thrust_fine, color=color(r, i), lw=0.9, label=r.controller)
+        axa.axhline(results[0].vehicle.T_max, color="k", lw=0.8, ls="--", label="T_max")
+        axa.axhline(results[0].outer.delta, color="k", lw=0.8, label="δ (paper note 45)")
+
+    one_axis("cascade_attitude.png", "angle of R_e [rad]", attitude)
+    one_axis("cascade_thrust.png", "T [m/s²]", thrust)
     return paths

@@ -10,6 +10,7 @@ with the ball :math:`\|a_d\| \le \rho(t)` and with the thrust limits through
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -161,9 +162,8 @@ def outer_loop_result(
                 constraint_radius_fine, gauge, thrust_fine, stage, V):
         arr.setflags(write=False)
     return SimulationResult(
-        controller=controller, backend=mpc.backend, t=cert.model.h * np.arange(K + 1), x=xs, u=us,
-        status=log.status, raw_status=log.raw_status, fallback=log.fallback, solve_s=log.solve_s,
-        iterations=log.iterations, cost=log.cost, stage=stage, V=V, t_fine=t_fine, a_d_fine=a_d_fine,
+        **{f.name: getattr(log, f.name) for f in dataclasses.fields(MPCLog)},
+        controller=controller, backend=mpc.backend, t=cert.model.h * np.arange(K + 1), stage=stage, V=V, t_fine=t_fine, a_d_fine=a_d_fine,
         rho_fine=rho_fine, constraint_radius_fine=constraint_radius_fine, polytope_gauge_fine=gauge,
         thrust_fine=thrust_fine, T_max=T_max, delta=delta, wall_s=wall_s, extra=extra,
     )
@@ -185,8 +185,8 @@ def initial_error_at_rest(reference: Any, position: Any = (0.0, 0.0, 0.0)) -> Fl
 
 
 @dataclass(frozen=True, eq=False)
-class SimulationResult:
-    """A closed-loop run of the outer loop.
+class SimulationResult(MPCLog):
+    """A closed-loop run of the outer loop: its :class:`MPCLog` and the figures computed from it.
 
     Attributes
     ----------
@@ -233,14 +233,6 @@ class SimulationResult:
     controller: str
     backend: str
     t: FloatArray
-    x: FloatArray
-    u: FloatArray
-    status: tuple[str, ...]
-    raw_status: tuple[str, ...]
-    fallback: npt.NDArray[np.bool_]
-    solve_s: FloatArray
-    iterations: npt.NDArray[np.int64]
-    cost: FloatArray
     stage: FloatArray
     V: FloatArray
     t_fine: FloatArray

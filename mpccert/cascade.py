@@ -52,7 +52,7 @@ from .inner_loop import (
     inner_loop_setpoint,
 )
 from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
-from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
+from .mpc import CONTROLLERS, TrackingMPC
 from .plots import plot_cascade
 from .quadrotor import QuadrotorParameters, RigidBodyState
 from .reference import ReferenceTrajectory
@@ -245,6 +245,7 @@ class CascadeResult:
     max_cost_increase = _delegated("max_cost_increase")
     fallbacks = _delegated("fallbacks")
     inaccurate = _delegated("inaccurate")
+    not_optimal = _delegated("not_optimal")
     status = _delegated("status", "Solver status per MPC step.")
     solve_s = _delegated("solve_s", "MPC solve time per step [s].")
 
@@ -316,7 +317,7 @@ class CascadeResult:
                 self.max_attitude_error_final(window), "<=", attitude_tol, key="attitude_converges"),
             cmp("intervals where R_des turns more than max_turn per RK4 step", "integrator",
                 float(self.unresolved_intervals), "<=", 0.0, key="integrator_resolved"),
-            cmp("steps without an optimal solve", "solver outcome", float(o.inaccurate), "<=", 0.0, key="solver_optimal"),
+            cmp("steps without an optimal solve", "solver outcome", float(o.not_optimal), "<=", 0.0, key="solver_optimal"),
         )
 
 
@@ -646,7 +647,7 @@ def simulate_cascade(
                 f"duration must be a positive whole number of samples h = {h}; got {dur} ({dur / h:.6g} samples)."
             )
         steps = int(k)
-    mpc = TrackingMPC(controller_certificate(scenario, controller), backend=backend, solver_settings=solver_settings)  # type: ignore[arg-type]
+    mpc = TrackingMPC(scenario.controller_certificate(controller), backend=backend, solver_settings=solver_settings)  # type: ignore[arg-type]
     return run_cascade(
         mpc, reference, margin, vehicle, initial, gains=gains, steps=steps, substeps=M, max_turn=max_turn,
         controller=controller,

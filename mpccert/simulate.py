@@ -25,6 +25,7 @@ from .errors import InvalidParameterError
 from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
 from .model import filter_coefficients
 from .mpc import TrackingMPC
+from .outcomes import SolvePath, SolveStatus
 
 __all__ = [
     "MPCLog",
@@ -65,6 +66,8 @@ class MPCLog:
     iterations : (K,) int ndarray
     cost : (K,) ndarray
         :math:`J^*(x_k)`.
+    path : tuple of SolvePath or None
+        The path that produced each step's input (:attr:`MPCStep.path`).
     """
 
     x: FloatArray
@@ -75,6 +78,7 @@ class MPCLog:
     solve_s: FloatArray
     iterations: npt.NDArray[np.int64]
     cost: FloatArray
+    path: tuple[SolvePath | None, ...]
 
 
 def run_mpc(
@@ -114,6 +118,7 @@ def run_mpc(
     xs[0] = x0
     status: list[str] = []
     raw: list[str] = []
+    paths: list[SolvePath | None] = []
     fallback = np.zeros(K, dtype=bool)
     solve_s = np.empty(K)
     iters = np.empty(K, dtype=np.int64)
@@ -128,8 +133,9 @@ def run_mpc(
         solve_s[k] = st.solve_s
         iters[k] = st.iterations
         cost[k] = st.cost
+        paths.append(getattr(st, "path", None))
         xs[k + 1] = advance(k, xs[k], u)
-    return MPCLog(xs, us, tuple(status), tuple(raw), fallback, solve_s, iters, cost)
+    return MPCLog(xs, us, tuple(status), tuple(raw), fallback, solve_s, iters, cost, tuple(paths))
 
 
 def outer_loop_result(
@@ -199,10 +205,10 @@ class SimulationResult(MPCLog):
         States (block order).
     u : (K, 3) ndarray
         Applied inputs.
-    status : tuple of str
+    status : tuple of SolveStatus
         Solver status per step (see :class:`~mpccert.mpc.MPCStep`).
     raw_status : tuple of str
-        The back end's own status per step.
+        The back end's own status word per step.
     fallback : (K,) bool ndarray
         Steps that used :math:`\\mathrm{sat}(Kx_k)`.
     solve_s : (K,) ndarray
@@ -228,6 +234,11 @@ class SimulationResult(MPCLog):
     T_max, delta : float
     wall_s : float
         Wall time of the whole run [s].
+    extra : dict
+        Run-specific data (the disturbance, the cascade's settings).
+    path : tuple of SolvePath or None
+        The path that produced each step's input (:attr:`MPCStep.path`);
+        empty when not recorded.
     """
 
     controller: str
@@ -296,13 +307,18 @@ class SimulationResult(MPCLog):
 
     @property
     def retries(self) -> int:
-        """Number of steps the fast path solved only on its retry (see ``TrackingMPC(retry=...)``)."""
-        return int(sum("retry" in s for s in self.raw_status))
+        """Number of steps solved by Clarabel's retry (path ``"retry"``; see ``TrackingMPC(retry=...)``)."""
+        return int(sum(p is SolvePath.RETRY for p in self.path))
+
+    @property
+    def not_optimal(self) -> int:
+        """Number of steps whose solver status was not ``OPTIMAL`` (each of them applied the fallback)."""
+        return int(sum(s != SolveStatus.OPTIMAL for s in self.status))
 
     @property
     def inaccurate(self) -> int:
-        """Number of steps whose solver status was not optimal."""
-        return int(sum(s != "optimal" for s in self.status))
+        """Deprecated alias of :attr:`not_optimal` (the JSON key ``"inaccurate"`` of ``summary()``)."""
+        return self.not_optimal
 
     def checks(
         self,
@@ -350,7 +366,7 @@ class SimulationResult(MPCLog):
             *self.constraint_checks(constraint_tol),
             cmp("error converges: ||x_K|| / ||x_0||", "Theorem 3 (UGAS)", xK / x0 if x0 > 0 else 0.0, "<=", converge_ratio,
                 key="converges"),
-            cmp("steps without an optimal solve", "solver outcome", float(self.inaccurate), "<=", 0.0, key="solver_optimal"),
+            cmp("steps without an optimal solve", "solver outcome", float(self.not_optimal), "<=", 0.0, key="solver_optimal"),
         )
 
     def constraint_checks(self, constraint_tol: float) -> tuple[Check, ...]:
@@ -405,7 +421,8 @@ class SimulationResult(MPCLog):
             "max_thrust": self.max_thrust,
             "max_cost_increase": num(self.max_cost_increase),
             "fallbacks": self.fallbacks,
-            "inaccurate": self.inaccurate,
+            "not_optimal": self.not_optimal,
+            "inaccurate": self.not_optimal,
             "retries": self.retries,
             "median_solve_ms": float(np.median(self.solve_s) * 1e3),
             "wall_s": self.wall_s,

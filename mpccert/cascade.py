@@ -316,7 +316,7 @@ class CascadeResult:
             cmp(f"attitude error angle over the last {window:g} s [rad]", "inner loop (UaGAS)",
                 self.max_attitude_error_final(window), "<=", attitude_tol, key="attitude_converges"),
             cmp("intervals where R_des turns more than max_turn per RK4 step", "integrator",
-                float(self.unresolved_intervals), "<=", 0.0, key="integrator_resolved"),
+                float(self.unresolved_intervals), "<=", 0.0, key="turns_resolved"),
             cmp("steps without an optimal solve", "solver outcome", float(o.not_optimal), "<=", 0.0, key="solver_optimal"),
         )
 

@@ -307,8 +307,9 @@ class CascadeResult:
         """
         cmp = Check.compare
         o = self.outer
+        shared = {c.key: c for c in o.constraint_checks(constraint_tol)}
         return (
-            *o.constraint_checks(constraint_tol),
+            *(shared[k] for k in ("thrust_min", "thrust_max", "polytope_inter_sample", "ball_inter_sample")),
             cmp("a_d(0), eta(0) in U_0|0 (1 = yes)", "Theorem 2", float(self.initial_admissible), ">=", 1.0,
                 key="initial_admissible"),
             cmp("R(t) on SO(3): max ||R^T R - I||", "eq. (Rotation)", self.so3_error, "<=", so3_tol, key="so3_orthogonal"),

@@ -20,6 +20,7 @@ from .cascade import AttitudeGains, CascadeError, CascadeResult, InitialConditio
 from .certificate import Certificate, Check, Tolerances, certify
 from .errors import (
     CertificateError,
+    SingularAttitudeError,
     DimensionError,
     ExpressionError,
     InfeasibleReferenceError,
@@ -88,6 +89,7 @@ __all__ = [
     "SweepResult",
     # errors (mpccert.errors)
     "CascadeError",
+    "SingularAttitudeError",
     "CertificateError",
     "DimensionError",
     "ExpressionError",

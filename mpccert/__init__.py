@@ -20,6 +20,7 @@ from .cascade import AttitudeGains, CascadeError, CascadeResult, InitialConditio
 from .certificate import Certificate, Check, Tolerances, certify
 from .errors import (
     CertificateError,
+    SingularAttitudeError,
     DimensionError,
     ExpressionError,
     InfeasibleReferenceError,
@@ -90,6 +91,7 @@ __all__ = [
     "SweepResult",
     # errors (mpccert.errors)
     "CascadeError",
+    "SingularAttitudeError",
     "CertificateError",
     "DimensionError",
     "ExpressionError",

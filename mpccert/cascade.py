@@ -29,40 +29,49 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from ._validation import as_float_array, as_positive_int, as_scalar, as_square_psd
+from ._validation import as_float_array, as_positive_int, as_scalar
 from .certificate import Check
-from .errors import DimensionError, InvalidParameterError, MpcCertError
+from .errors import CascadeError, InvalidParameterError
+from .inner_loop import (
+    AttitudeGains,
+    FilterJet,
+    InnerLoopSetpoint,
+    _Interval,
+    _project,
+    _Rates,
+    _filter_jet,
+    _setpoint,
+    attitude_feedback,
+    attitude_torque,
+    filter_jet,
+    inner_loop_setpoint,
+)
 from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
-from .model import filter_coefficients
-from .mpc import CONTROLLERS, MPCStep, TrackingMPC
-from .quadrotor import QuadrotorParameters, RigidBodyState, rotation_angle, yaw_rotation
-from .reference import ReferenceTrajectory, _attitude_jet_core
-from .simulate import SimulationResult, run_length
+from .mpc import CONTROLLERS, TrackingMPC
+from .plots import plot_cascade
+from .quadrotor import QuadrotorParameters, RigidBodyState
+from .reference import ReferenceTrajectory
+from .simulate import SimulationResult, outer_loop_result, run_length, run_mpc
+from .so3 import _mtm, attitude_errors, rotation_angle
 
 __all__ = [
-    "AttitudeGains",
-    "CascadeError",
     "CascadeResult",
-    "FilterJet",
     "InitialCondition",
-    "InnerLoopSetpoint",
-    "attitude_errors",
-    "attitude_feedback",
-    "attitude_torque",
     "cascade_summary",
-    "filter_jet",
-    "inner_loop_setpoint",
     "paper_table",
-    "plot_cascade",
     "run_cascade",
     "simulate_cascade",
 ]
+
+# AttitudeGains, CascadeError, FilterJet, InnerLoopSetpoint, attitude_errors, attitude_feedback,
+# attitude_torque, filter_jet, inner_loop_setpoint and plot_cascade are imported above and stay
+# importable from here for compatibility; their homes are mpccert.inner_loop, mpccert.so3,
+# mpccert.errors and mpccert.plots.
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -72,402 +81,6 @@ DEFAULT_SUBSTEPS = 25
 DEFAULT_MAX_TURN = 0.1
 #: Default largest refinement level j (substeps · 2^j steps per interval).
 DEFAULT_MAX_REFINEMENT = 10
-#: ``T = ‖f‖`` below this is a thrust axis that cannot be defined.
-_THRUST_TOL = 1e-9
-#: Heading singularity threshold of the desired attitude, as in FlatReference.
-_HEADING_TOL = 1e-9
-
-
-class CascadeError(MpcCertError, RuntimeError):
-    """The cascade cannot continue: the desired thrust vanished or the heading became singular."""
-
-
-# ----------------------------------------------------------------------------- small linear algebra
-def _mv(M: FloatArray, x: FloatArray) -> FloatArray:
-    """``M x`` for one or a batch of matrices and vectors."""
-    if M.ndim == 2 and x.ndim == 1:
-        return M @ x
-    return np.einsum("...ij,...j->...i", M, x)
-
-
-def _mtv(M: FloatArray, x: FloatArray) -> FloatArray:
-    """``Mᵀ x`` for one or a batch of matrices and vectors."""
-    if M.ndim == 2 and x.ndim == 1:
-        return x @ M
-    return np.einsum("...ji,...j->...i", M, x)
-
-
-def _mtm(A: FloatArray, B: FloatArray) -> FloatArray:
-    """``Aᵀ B`` for one or a batch of matrices."""
-    return np.swapaxes(A, -1, -2) @ B
-
-
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``a × b``; a fast path for two single vectors (``np.cross`` is slow on (3,) arrays)."""
-    if a.ndim == 1 and b.ndim == 1:
-        a0, a1, a2 = a.tolist()
-        b0, b1, b2 = b.tolist()
-        return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-    return np.cross(a, b)
-
-
-# ----------------------------------------------------------------------------- gains
-@dataclass(frozen=True, eq=False)
-class AttitudeGains:
-    r"""The gains of the inner-loop law eq. (tau).
-
-    Parameters
-    ----------
-    K_omega : (3,) or (3, 3) array_like
-        :math:`K_\omega \succ 0` (a length-3 vector is its diagonal).
-    K_R : (3,) or (3, 3) array_like
-        :math:`K_R \succ 0`.
-    k : (3,) array_like
-        :math:`k_1, k_2, k_3 > 0`.
-
-    Notes
-    -----
-    The paper uses :math:`K_\omega = 30J`, :math:`K_R = 70J`,
-    :math:`k = [4.5, 5, 5.5]` (:meth:`paper`).  Gains proportional to
-    :math:`J` make the closed-loop error dynamics
-    :math:`\dot\omega_e = J^{-1}(-K_\omega\omega_e + K_R\Sigma)` independent
-    of the units of :math:`J`.
-    """
-
-    K_omega: FloatArray
-    K_R: FloatArray
-    k: FloatArray
-
-    def __post_init__(self) -> None:
-        set_ = object.__setattr__
-        Kw = as_square_psd("K_omega", self.K_omega, 3)
-        KR = as_square_psd("K_R", self.K_R, 3)
-        k = as_float_array("k", self.k, (3,))
-        if not np.all(k > 0):
-            raise InvalidParameterError(f"k must be three positive numbers (k_i > 0); got {k.tolist()}.")
-        for name, arr in (("K_omega", Kw), ("K_R", KR), ("k", k)):
-            arr = arr.copy()
-            arr.setflags(write=False)
-            set_(self, name, arr)
-
-    @classmethod
-    def proportional(
-        cls,
-        J: npt.ArrayLike,
-        *,
-        omega_factor: float = 30.0,
-        attitude_factor: float = 70.0,
-        k: npt.ArrayLike = (4.5, 5.0, 5.5),
-    ) -> AttitudeGains:
-        r""":math:`K_\omega = c_\omega J`, :math:`K_R = c_R J` (the paper: :math:`c_\omega = 30`, :math:`c_R = 70`)."""
-        J = as_square_psd("J", J, 3)
-        cw = as_scalar("omega_factor", omega_factor, positive=True)
-        cr = as_scalar("attitude_factor", attitude_factor, positive=True)
-        return cls(cw * J, cr * J, k)
-
-    @classmethod
-    def paper(cls, vehicle: QuadrotorParameters) -> AttitudeGains:
-        r"""The case study's gains: :math:`K_\omega = 30J`, :math:`K_R = 70J`, :math:`k = [4.5, 5, 5.5]`."""
-        return cls.proportional(vehicle.J)
-
-
-# ----------------------------------------------------------------------------- filter
-@dataclass(frozen=True, eq=False)
-class FilterJet:
-    r""":math:`a_d`, :math:`\dot a_d`, :math:`\ddot a_d` and :math:`\eta` between two samples.
-
-    Attributes
-    ----------
-    a_d, a_d_dot, a_d_ddot, eta : (n, 3) ndarray
-    """
-
-    a_d: FloatArray
-    a_d_dot: FloatArray
-    a_d_ddot: FloatArray
-    eta: FloatArray
-
-
-def filter_jet(
-    a_d: npt.ArrayLike, eta: npt.ArrayLike, u: npt.ArrayLike, tau: npt.ArrayLike, gamma: float
-) -> FilterJet:
-    r"""The exact filter states and the derivatives of :math:`a_d` at :math:`t_k + \tau`, :math:`u` held.
-
-    Appendix A, eq. (a(t) coupled), and its companion for :math:`\eta`:
-
-    .. math::
-
-        a_d(\tau) = \alpha(\tau)a_d + \beta(\tau)\eta + (1-\alpha(\tau)-\beta(\tau))u,\qquad
-        \eta(\tau) = \alpha(\tau)\eta + (1-\alpha(\tau))u,
-
-    and from eqs. (ad dynamic), (eta dynamic)
-
-    .. math::
-
-        \dot a_d = (\eta - a_d)/\gamma,\qquad \dot\eta = (u - \eta)/\gamma,\qquad
-        \ddot a_d = (\dot\eta - \dot a_d)/\gamma.
-
-    Parameters
-    ----------
-    a_d, eta, u : (3,) array_like
-        :math:`a_d(t_k)`, :math:`\eta(t_k)` and the held input :math:`u_k = s(t_k)`.
-    tau : (n,) array_like
-        Times since :math:`t_k` [s], ``>= 0``.
-    gamma : float
-        Filter time constant [s].
-
-    Returns
-    -------
-    FilterJet
-    """
-    a0 = as_float_array("a_d", a_d, (3,))
-    e0 = as_float_array("eta", eta, (3,))
-    u = as_float_array("u", u, (3,))
-    tau = np.atleast_1d(as_float_array("tau", tau))
-    if tau.ndim != 1:
-        raise DimensionError(f"tau: expected shape (n,) but found {tau.shape}.")
-    if np.any(tau < 0):
-        raise InvalidParameterError(f"tau must be >= 0 (time since the sample); got min {tau.min()}.")
-    gamma = as_scalar("gamma", gamma, positive=True)
-    return _filter_jet(a0, e0, u, tau, gamma)
-
-
-def _filter_jet(a0: FloatArray, e0: FloatArray, u: FloatArray, tau: FloatArray, gamma: float) -> FilterJet:
-    al, be, rest = filter_coefficients(tau, gamma)
-    one_minus_alpha = -np.expm1(-tau / gamma)
-    a = al[:, None] * a0 + be[:, None] * e0 + rest[:, None] * u
-    e = al[:, None] * e0 + one_minus_alpha[:, None] * u
-    a1 = (e - a) / gamma
-    e1 = (u - e) / gamma
-    a2 = (e1 - a1) / gamma
-    return FilterJet(a, a1, a2, e)
-
-
-# ----------------------------------------------------------------------------- outer -> inner
-@dataclass(frozen=True, eq=False)
-class InnerLoopSetpoint:
-    r"""What the outer loop hands the inner loop at each time.
-
-    Attributes
-    ----------
-    thrust : (n,) ndarray
-        :math:`T = \|a_d + \bar T\bar z_B\|`, eq. (thrust) [m/s²].
-    thrust_vector : (n, 3) ndarray
-        :math:`f = a_d + \bar T\bar z_B = T z_{B,des}`.
-    R_des : (n, 3, 3) ndarray
-        The desired world attitude: :math:`z`-axis :math:`f/\|f\|`, heading :math:`\bar\psi`.
-    omega_des, omega_des_dot : (n, 3) ndarray
-        Its body rate :math:`\operatorname{vee}(R_{des}^\top\dot R_{des})` and the rate's derivative.
-    R_d : (n, 3, 3) ndarray
-        :math:`R_d = \bar R^\top R_{des}`, the target of :math:`\tilde R = \bar R^\top R`.
-    omega_d, omega_d_dot : (n, 3) ndarray
-        :math:`\omega_d = \omega_{des} - R_d^\top\bar\omega` (so :math:`\dot R_d = R_d S(\omega_d)`)
-        and :math:`\dot\omega_d = \dot\omega_{des} + S(\omega_d)R_d^\top\bar\omega - R_d^\top\dot{\bar\omega}`.
-    """
-
-    thrust: FloatArray
-    thrust_vector: FloatArray
-    R_des: FloatArray
-    omega_des: FloatArray
-    omega_des_dot: FloatArray
-    R_d: FloatArray
-    omega_d: FloatArray
-    omega_d_dot: FloatArray
-
-
-def _setpoint(
-    a: FloatArray, a1: FloatArray, a2: FloatArray,
-    fbar: FloatArray, fbar1: FloatArray, fbar2: FloatArray,
-    psi: FloatArray, psi1: FloatArray, psi2: FloatArray,
-    Rbar: FloatArray, wbar: FloatArray, wbar1: FloatArray,
-    t: FloatArray | None = None,
-) -> InnerLoopSetpoint:
-    f = a + fbar
-    jet, heading = _attitude_jet_core(f, a1 + fbar1, a2 + fbar2, psi, psi1, psi2)
-    bad = ~(jet.thrust > _THRUST_TOL) | ~(heading >= _HEADING_TOL)
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        where = f"t = {float(t[i])!r}" if t is not None else f"index {i}"
-        raise CascadeError(
-            f"the desired attitude is undefined at {where}: ||a_d + T_bar z_bar_B|| = "
-            f"{float(jet.thrust[i]):.3g}, ||y_c x z_B|| = {float(heading[i]):.3g}. The thrust "
-            f"vector vanished or became horizontal along the heading; keep a_d inside rho(t)."
-        )
-    R_d = _mtm(Rbar, jet.R)
-    RdT_wbar = _mtv(R_d, wbar)
-    w_d = jet.omega - RdT_wbar
-    w_d1 = jet.omega_dot + np.cross(w_d, RdT_wbar) - _mtv(R_d, wbar1)
-    return InnerLoopSetpoint(jet.thrust, f, jet.R, jet.omega, jet.omega_dot, R_d, w_d, w_d1)
-
-
-def inner_loop_setpoint(
-    a_d: npt.ArrayLike,
-    a_d_dot: npt.ArrayLike,
-    a_d_ddot: npt.ArrayLike,
-    reference: ReferenceTrajectory,
-) -> InnerLoopSetpoint:
-    r"""Convert the desired acceleration error into thrust, attitude and rate set-points, exactly.
-
-    With :math:`f = a_d + \bar T\bar z_B = a_d + g z_G - D\bar v - \bar a`
-    (eq. ad virtual), :math:`\dot f = \dot a_d - D\bar a - \dddot{\bar p}`,
-    :math:`\ddot f = \ddot a_d - D\dddot{\bar p} - \bar p^{(4)}`:
-
-    * :math:`T = \|f\|` (eq. thrust);
-    * :math:`R_{des}`, :math:`\omega_{des}`, :math:`\dot\omega_{des}` from
-      the heading construction on the jet :math:`(f, \dot f, \ddot f)`,
-      :math:`(\bar\psi, \dot{\bar\psi}, \ddot{\bar\psi})`
-      (:func:`~mpccert.reference.heading_attitude_jet`);
-    * :math:`R_d = \bar R^\top R_{des}`, :math:`\omega_d = \omega_{des} - R_d^\top\bar\omega`,
-      :math:`\dot\omega_d = \dot\omega_{des} + S(\omega_d)R_d^\top\bar\omega - R_d^\top\dot{\bar\omega}`
-      (derivation in ``docs/cascade.md``).
-
-    Parameters
-    ----------
-    a_d, a_d_dot, a_d_ddot : (n, 3) array_like
-        :math:`a_d` and its derivatives (e.g. from :func:`filter_jet`).
-    reference : ReferenceTrajectory
-        The reference at the same ``n`` times (:meth:`FlatReference.trajectory`).
-
-    Returns
-    -------
-    InnerLoopSetpoint
-
-    Raises
-    ------
-    CascadeError
-        :math:`\|f\| \le 10^{-9}` or the heading construction is singular.
-    """
-    if not isinstance(reference, ReferenceTrajectory):
-        raise InvalidParameterError(
-            f"reference must be a ReferenceTrajectory (FlatReference.trajectory(t, vehicle)); "
-            f"got {type(reference).__name__}."
-        )
-    n = reference.t.shape[0]
-    arrs = [as_float_array(name, x, (n, 3)) for name, x in
-            (("a_d", a_d), ("a_d_dot", a_d_dot), ("a_d_ddot", a_d_ddot))]
-    r = reference
-    return _setpoint(
-        *arrs, r.thrust_vector, r.thrust_vector_rate, r.thrust_vector_acceleration,
-        r.yaw, r.yaw_rate, r.yaw_acceleration, r.rotation, r.angular_velocity,
-        r.angular_acceleration, r.t,
-    )
-
-
-# ----------------------------------------------------------------------------- inner loop
-def attitude_errors(
-    R: npt.ArrayLike, omega: npt.ArrayLike, R_bar: npt.ArrayLike, omega_bar: npt.ArrayLike,
-    R_d: npt.ArrayLike, omega_d: npt.ArrayLike,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    r"""The error coordinates of eqs. (error dynamics) and (Re-we).
-
-    .. math::
-
-        \tilde R = \bar R^\top R,\qquad R_e = R_d^\top\tilde R,\qquad
-        \omega_e = \omega - \tilde R^\top\bar\omega - R_e^\top\omega_d.
-
-    Parameters
-    ----------
-    R, R_bar, R_d : (..., 3, 3) array_like
-    omega, omega_bar, omega_d : (..., 3) array_like
-
-    Returns
-    -------
-    R_tilde, R_e, omega_e : ndarray
-    """
-    R, Rb, Rd = (np.asarray(x, dtype=np.float64) for x in (R, R_bar, R_d))
-    w, wb, wd = (np.asarray(x, dtype=np.float64) for x in (omega, omega_bar, omega_d))
-    Rt = _mtm(Rb, R)
-    Re = _mtm(Rd, Rt)
-    we = w - _mtv(Rt, wb) - _mtv(Re, wd)
-    return Rt, Re, we
-
-
-def attitude_feedback(gains: AttitudeGains, R_e: npt.ArrayLike, omega_e: npt.ArrayLike) -> FloatArray:
-    r"""The stabilising part of eq. (tau): :math:`-K_\omega\omega_e + K_R\sum_i k_i(e_i\times R_e^\top e_i)`.
-
-    :math:`R_e^\top e_i` is the :math:`i`-th row of :math:`R_e`.  The closed
-    loop is :math:`J\dot\omega_e` equal to this (Section "Inner-loop tracking").
-
-    Parameters
-    ----------
-    gains : AttitudeGains
-    R_e : (..., 3, 3) array_like
-    omega_e : (..., 3) array_like
-
-    Returns
-    -------
-    (..., 3) ndarray
-    """
-    Re = np.asarray(R_e, dtype=np.float64)
-    we = np.asarray(omega_e, dtype=np.float64)
-    k = gains.k
-    e = np.eye(3)
-    sigma = k[0] * _cross(e[0], Re[..., 0, :]) + k[1] * _cross(e[1], Re[..., 1, :]) + k[2] * _cross(e[2], Re[..., 2, :])
-    return -_mv(gains.K_omega, we) + _mv(gains.K_R, sigma)
-
-
-def attitude_torque(
-    vehicle: QuadrotorParameters,
-    gains: AttitudeGains,
-    R: npt.ArrayLike,
-    omega: npt.ArrayLike,
-    v: npt.ArrayLike,
-    R_bar: npt.ArrayLike,
-    omega_bar: npt.ArrayLike,
-    v_bar: npt.ArrayLike,
-    tau_bar: npt.ArrayLike,
-    R_d: npt.ArrayLike,
-    omega_d: npt.ArrayLike,
-    omega_d_dot: npt.ArrayLike,
-) -> FloatArray:
-    r"""The inner-loop torque, eq. (tau), term by term.
-
-    .. math::
-
-        \tau = -K_\omega\omega_e + K_R\textstyle\sum_i k_i(e_i\times R_e^\top e_i)
-               - S(J\omega)\omega + \tau_g + AR^\top v + C\omega
-               + J\tilde R^\top J^{-1}\big(S(J\bar\omega)\bar\omega - \tau_g - A\bar R^\top\bar v
-                 - C\bar\omega + \bar\tau\big)
-               - J\big[(S(\omega)\tilde R^\top - \tilde R^\top S(\bar\omega))\bar\omega
-                 + S(\omega_e)R_e^\top\omega_d - R_e^\top\dot\omega_d\big].
-
-    With the plant eq. (angularvalocity) it gives the closed loop
-    :math:`\dot R_e = R_e S(\omega_e)`,
-    :math:`J\dot\omega_e = -K_\omega\omega_e + K_R\sum_i k_i(e_i\times R_e^\top e_i)`.
-
-    Parameters
-    ----------
-    vehicle : QuadrotorParameters
-    gains : AttitudeGains
-    R, R_bar, R_d : (..., 3, 3) array_like
-        Attitude, reference attitude, :math:`R_d = \bar R^\top R_{des}`.
-    omega, v, omega_bar, v_bar, tau_bar, omega_d, omega_d_dot : (..., 3) array_like
-
-    Returns
-    -------
-    (..., 3) ndarray
-        :math:`\tau` [N·m].
-    """
-    R, Rb, Rd = (np.asarray(x, dtype=np.float64) for x in (R, R_bar, R_d))
-    w, v, wb, vb, taub, wd, wd1 = (
-        np.asarray(x, dtype=np.float64) for x in (omega, v, omega_bar, v_bar, tau_bar, omega_d, omega_d_dot)
-    )
-    veh = vehicle
-    J, A, C, tg = veh.J, veh.A, veh.C, veh.tau_g
-    Rt = _mtm(Rb, R)
-    Re = _mtm(Rd, Rt)
-    RtT_wb = _mtv(Rt, wb)
-    ReT_wd = _mtv(Re, wd)
-    we = w - RtT_wb - ReT_wd
-    Jw = _mv(J, w)
-    Jwb = _mv(J, wb)
-    ref_rate = _mv(veh.J_inv, _cross(Jwb, wb) - tg - _mv(A, _mtv(Rb, vb)) - _mv(C, wb) + taub)
-    bracket = (_cross(w, RtT_wb) - _mtv(Rt, _cross(wb, wb))) + _cross(we, ReT_wd) - _mtv(Re, wd1)
-    return (
-        attitude_feedback(gains, Re, we)
-        - _cross(Jw, w) + tg + _mv(A, _mtv(R, v)) + _mv(C, w)
-        + _mv(J, _mtv(Rt, ref_rate))
-        - _mv(J, bracket)
-    )
 
 
 # ----------------------------------------------------------------------------- initial condition
@@ -513,15 +126,11 @@ class InitialCondition:
 
     @classmethod
     def from_scenario(cls, scenario: Any) -> InitialCondition:
-        """The ``[simulation]`` section of a scenario (keys ``initial_*``)."""
-        sim = scenario.values["simulation"]
-        yaw = sim["initial_yaw"]
-        psi = float(scenario.reference().yaw(0.0)[0]) if yaw is None else float(yaw)
-        body = RigidBodyState(
-            p=sim["initial_position"], v=sim["initial_velocity"], R=yaw_rotation(psi),
-            omega=sim["initial_angular_velocity"],
-        )
-        return cls(body)
+        """The ``[simulation]`` section of a scenario: :meth:`Scenario.initial_condition`, kept for compatibility."""
+        initial = scenario.initial_condition()
+        if not isinstance(initial, cls):
+            raise InvalidParameterError(f"scenario.initial_condition() must give an {cls.__name__}; got {initial!r}.")
+        return initial
 
     def error_state(self, reference: Any) -> FloatArray:
         r"""The MPC's measured :math:`x_0 = [\bar p(0) - p(0),\ \bar v(0) - v(0),\ a_d(0),\ \eta(0)]`."""
@@ -534,6 +143,13 @@ class InitialCondition:
 
 
 # ----------------------------------------------------------------------------- result
+def _delegated(name: str, doc: str = "") -> Any:
+    """A read-only property returning ``self.outer.<name>``, documented as :class:`SimulationResult` documents it."""
+    source = getattr(SimulationResult, name, None)
+    text = doc or (source.__doc__ if isinstance(source, property) else "") or name
+    return property(lambda self: getattr(self.outer, name), doc=f"{text} (From :attr:`outer`.)")
+
+
 @dataclass(frozen=True, eq=False)
 class CascadeResult:
     r"""A closed-loop run of the full cascade.
@@ -618,71 +234,25 @@ class CascadeResult:
     initial: InitialCondition
     wall_s: float
 
-    # ------------------------------------------------------------ delegated outer-loop figures
-    @property
-    def controller(self) -> str:
-        """The controller label (``"c-mpc"``, ``"d-mpc"``, ``"baseline"``)."""
-        return self.outer.controller
-
-    @property
-    def rmse(self) -> FloatArray:
-        r"""RMSE of :math:`\tilde p = \bar p - p` per axis over the samples :math:`t_k` [m]."""
-        return self.outer.rmse
-
-    @property
-    def rmse_combined(self) -> float:
-        r""":math:`\|\text{rmse}\|_2` [m], the paper's "Comb. RMSE"."""
-        return self.outer.rmse_combined
-
-    @property
-    def min_polytope_margin(self) -> float:
-        r""":math:`\min_t[\rho_{0|k} - \max_j|f_j^\top a_d(t)|]`, inter-sample (Lemma 1)."""
-        return self.outer.min_polytope_margin
-
-    @property
-    def min_ball_margin(self) -> float:
-        r""":math:`\min_t[\rho(t) - \|a_d(t)\|]`, inter-sample (eq. TV cons coupled)."""
-        return self.outer.min_ball_margin
-
-    @property
-    def min_thrust(self) -> float:
-        r""":math:`\min_t T(t)` on the half-step grid [m/s²]."""
-        return self.outer.min_thrust
-
-    @property
-    def max_thrust(self) -> float:
-        r""":math:`\max_t T(t)` on the half-step grid [m/s²]."""
-        return self.outer.max_thrust
+    # ------------------------------------------------------------ outer-loop figures, from :attr:`outer`
+    controller = _delegated("controller", 'The controller label (``"c-mpc"``, ``"d-mpc"``, ``"baseline"``).')
+    rmse = _delegated("rmse")
+    rmse_combined = _delegated("rmse_combined")
+    min_polytope_margin = _delegated("min_polytope_margin")
+    min_ball_margin = _delegated("min_ball_margin")
+    min_thrust = _delegated("min_thrust", r":math:`\min_t T(t)` on the half-step grid [m/s²].")
+    max_thrust = _delegated("max_thrust", r":math:`\max_t T(t)` on the half-step grid [m/s²].")
+    max_cost_increase = _delegated("max_cost_increase")
+    fallbacks = _delegated("fallbacks")
+    inaccurate = _delegated("inaccurate")
+    not_optimal = _delegated("not_optimal")
+    status = _delegated("status", "Solver status per MPC step.")
+    solve_s = _delegated("solve_s", "MPC solve time per step [s].")
 
     @property
     def thrust_margins(self) -> tuple[float, float]:
-        r"""``(min_t T − 0, T_max − max_t T)``: the room left in eq. (constraint) [m/s²]."""
-        return self.outer.min_thrust, self.outer.T_max - self.outer.max_thrust
-
-    @property
-    def max_cost_increase(self) -> float:
-        r"""The largest :math:`J^*(x_{k+1}) - J^*(x_k)` along the run."""
-        return self.outer.max_cost_increase
-
-    @property
-    def fallbacks(self) -> int:
-        """Number of MPC steps that used the fallback :math:`\\mathrm{sat}(Kx_k)`."""
-        return self.outer.fallbacks
-
-    @property
-    def inaccurate(self) -> int:
-        """Number of MPC steps whose solver status was not optimal."""
-        return self.outer.inaccurate
-
-    @property
-    def status(self) -> tuple[str, ...]:
-        """Solver status per MPC step."""
-        return self.outer.status
-
-    @property
-    def solve_s(self) -> FloatArray:
-        """MPC solve time per step [s]."""
-        return self.outer.solve_s
+        r"""``(min_t T − δ, T_max − max_t T)``: the room left in the thrust band [m/s²] (paper note 45)."""
+        return self.outer.min_thrust - self.outer.delta, self.outer.T_max - self.outer.max_thrust
 
     @property
     def median_solve_ms(self) -> float:
@@ -718,7 +288,9 @@ class CascadeResult:
         Parameters
         ----------
         constraint_tol : float, optional
-            Slack on the thrust and :math:`a_d` constraints [m/s²]; default
+            Absolute slack on the thrust band :math:`\delta \le T \le T_{\max}`
+            and the :math:`a_d` constraints [m/s²] (the checks of
+            :meth:`SimulationResult.constraint_checks`, paper note 45); default
             1e-7, above the interior-point solver's feasibility tolerance
             (D-MPC's polytope rows hold to about -1.4e-9 on the paper run).
         so3_tol : float, optional
@@ -735,12 +307,11 @@ class CascadeResult:
         """
         cmp = Check.compare
         o = self.outer
+        shared = {c.key: c for c in o.constraint_checks(constraint_tol)}
         return (
-            cmp("thrust T(t) >= 0 (minimum, inter-sample)", "eq. (constraint)", o.min_thrust, ">=", -constraint_tol, key="thrust_min"),
-            cmp("thrust T(t) <= T_max (maximum, inter-sample)", "eq. (constraint)", o.max_thrust, "<=", o.T_max + constraint_tol, key="thrust_max"),
-            cmp("a_d(t) inside rho_0|k P between samples (worst margin)", "Lemma 1", o.min_polytope_margin, ">=", -constraint_tol, key="polytope_inter_sample"),
-            cmp("||a_d(t)|| <= rho(t) between samples (worst margin)", "eq. (TV cons coupled)", o.min_ball_margin, ">=", -constraint_tol, key="ball_inter_sample"),
-            cmp("a_d(0), eta(0) in U_0|0 (1 = yes)", "Theorem 2", float(self.initial_admissible), ">=", 1.0, key="initial_admissible"),
+            *(shared[k] for k in ("thrust_min", "thrust_max", "polytope_inter_sample", "ball_inter_sample")),
+            cmp("a_d(0), eta(0) in U_0|0 (1 = yes)", "Theorem 2", float(self.initial_admissible), ">=", 1.0,
+                key="initial_admissible"),
             cmp("R(t) on SO(3): max ||R^T R - I||", "eq. (Rotation)", self.so3_error, "<=", so3_tol, key="so3_orthogonal"),
             cmp("R(t) on SO(3): max |det R - 1|", "eq. (Rotation)", self.det_error, "<=", so3_tol, key="so3_determinant"),
             cmp(f"attitude error angle over the last {window:g} s [rad]", "inner loop (UaGAS)",
@@ -752,150 +323,6 @@ class CascadeResult:
 
 
 # ----------------------------------------------------------------------------- simulation
-class _Interval:
-    """The time-varying data of one sampling interval on its half-step grid (2·substeps + 1 points).
-
-    Stored as Python floats for :func:`_rates`: per half-step ``i`` the thrust
-    ``T``, ``R_des = R̄ R_d`` (row-major) and the world-frame vectors
-    ``R̄ω̄``, ``R_des ω_d``, ``R̄ ζ̄`` (``ζ̄ = J⁻¹(S(Jω̄)ω̄ − τ_g − AR̄ᵀv̄ − Cω̄ + τ̄)``,
-    the bracket of eq. (tau)) and ``R_des ω̇_d``.
-    """
-
-    __slots__ = ("T", "Rdes", "W")
-
-    def __init__(
-        self, sp: InnerLoopSetpoint, traj: ReferenceTrajectory, sl: slice, veh: QuadrotorParameters
-    ) -> None:
-        Rb, wb, vb, taub = traj.rotation[sl], traj.angular_velocity[sl], traj.velocity[sl], traj.torque[sl]
-        Jwb = wb @ veh.J.T
-        zeta = (np.cross(Jwb, wb) - veh.tau_g - np.einsum("nji,nj->ni", Rb, vb) @ veh.A.T
-                - wb @ veh.C.T + taub) @ veh.J_inv.T
-        Rdes = sp.R_des
-        W = np.concatenate(
-            [_mv(Rb, wb), _mv(Rdes, sp.omega_d), _mv(Rb, zeta), _mv(Rdes, sp.omega_d_dot)], axis=1
-        )
-        self.T = sp.thrust.tolist()
-        self.Rdes = Rdes.reshape(-1, 9).tolist()
-        self.W = W.tolist()
-
-
-class _Rates:
-    r"""The closed-loop vector field of plant eq. (dynamics) + law eq. (tau), on Python floats.
-
-    The hot path of :func:`run_cascade`: 50 000 evaluations for a 25 s run,
-    where small-array numpy calls would dominate.  It evaluates eq. (tau) and
-    eq. (angularvalocity) term by term (no cancellation between them), using
-    :math:`\tilde R^\top = R^\top\bar R` and :math:`R_e^\top = R^\top R_{des}`
-    to apply :math:`\tilde R^\top`, :math:`R_e^\top` to world-frame vectors, and
-    :math:`(S(\omega)\tilde R^\top - \tilde R^\top S(\bar\omega))\bar\omega = \omega\times\tilde R^\top\bar\omega`
-    (:math:`S(\bar\omega)\bar\omega = 0`).  ``tests/test_cascade.py`` checks
-    it against :func:`attitude_torque` and :meth:`QuadrotorParameters.derivative`.
-    """
-
-    def __init__(self, veh: QuadrotorParameters, gains: AttitudeGains) -> None:
-        self.J = veh.J.tolist()
-        self.Ji = veh.J_inv.tolist()
-        self.A = veh.A.tolist()
-        self.C = veh.C.tolist()
-        self.Kw = gains.K_omega.tolist()
-        self.KR = gains.K_R.tolist()
-        self.k = gains.k.tolist()
-        self.tg = veh.tau_g.tolist()
-        self.g = float(veh.g)
-        self.d = veh.drag.tolist()
-
-    def __call__(self, y: FloatArray, T: float, Rd: list[float], W: list[float]) -> tuple[FloatArray, list[float]]:
-        p0, p1, p2, v0, v1, v2, r00, r01, r02, r10, r11, r12, r20, r21, r22, w0, w1, w2 = y.tolist()
-
-        def mv(M: list[list[float]], x0: float, x1: float, x2: float) -> tuple[float, float, float]:
-            a, b, c = M
-            return (a[0] * x0 + a[1] * x1 + a[2] * x2, b[0] * x0 + b[1] * x1 + b[2] * x2,
-                    c[0] * x0 + c[1] * x1 + c[2] * x2)
-
-        def rt(x0: float, x1: float, x2: float) -> tuple[float, float, float]:  # R^T x
-            return (r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2,
-                    r02 * x0 + r12 * x1 + r22 * x2)
-
-        def cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
-            return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-
-        # R~^T w_bar, R_e^T w_d, R~^T zeta_bar, R_e^T w_d_dot, R^T v
-        b0, b1, b2 = rt(W[0], W[1], W[2])
-        c0, c1, c2 = rt(W[3], W[4], W[5])
-        z0, z1, z2 = rt(W[6], W[7], W[8])
-        q0, q1, q2 = rt(W[9], W[10], W[11])
-        u0, u1, u2 = rt(v0, v1, v2)
-        # R_e = R_des^T R
-        d00, d01, d02, d10, d11, d12, d20, d21, d22 = Rd
-        e00 = d00 * r00 + d10 * r10 + d20 * r20
-        e01 = d00 * r01 + d10 * r11 + d20 * r21
-        e02 = d00 * r02 + d10 * r12 + d20 * r22
-        e10 = d01 * r00 + d11 * r10 + d21 * r20
-        e12 = d01 * r02 + d11 * r12 + d21 * r22
-        e20 = d02 * r00 + d12 * r10 + d22 * r20
-        e21 = d02 * r01 + d12 * r11 + d22 * r21
-        # omega_e and sum_i k_i e_i x (R_e^T e_i)
-        we0, we1, we2 = w0 - b0 - c0, w1 - b1 - c1, w2 - b2 - c2
-        k1, k2, k3 = self.k
-        s0 = k2 * e12 - k3 * e21
-        s1 = k3 * e20 - k1 * e02
-        s2 = k1 * e01 - k2 * e10
-        f0, f1, f2 = mv(self.Kw, we0, we1, we2)
-        g0, g1, g2 = mv(self.KR, s0, s1, s2)
-        Jw0, Jw1, Jw2 = mv(self.J, w0, w1, w2)
-        gy0, gy1, gy2 = cross(Jw0, Jw1, Jw2, w0, w1, w2)          # S(J w) w
-        a0, a1, a2 = mv(self.A, u0, u1, u2)                        # A R^T v
-        cw0, cw1, cw2 = mv(self.C, w0, w1, w2)                     # C w
-        x0, x1, x2 = cross(w0, w1, w2, b0, b1, b2)                 # (S(w)R~^T - R~^T S(w_bar)) w_bar
-        h0, h1, h2 = cross(we0, we1, we2, c0, c1, c2)              # S(w_e) R_e^T w_d
-        j0, j1, j2 = mv(self.J, z0 - x0 - h0 + q0, z1 - x1 - h1 + q1, z2 - x2 - h2 + q2)
-        t0, t1, t2 = self.tg
-        tau0 = -f0 + g0 - gy0 + t0 + a0 + cw0 + j0
-        tau1 = -f1 + g1 - gy1 + t1 + a1 + cw1 + j1
-        tau2 = -f2 + g2 - gy2 + t2 + a2 + cw2 + j2
-        # plant, eq. (angularvalocity)
-        wd0, wd1, wd2 = mv(self.Ji, gy0 - t0 - a0 - cw0 + tau0, gy1 - t1 - a1 - cw1 + tau1, gy2 - t2 - a2 - cw2 + tau2)
-        dx, dy, dz = self.d
-        out = np.array([
-            v0, v1, v2,
-            -T * r02 - dx * v0, -T * r12 - dy * v1, self.g - T * r22 - dz * v2,
-            # row a of R S(w) is (row a of R) x w
-            r01 * w2 - r02 * w1, r02 * w0 - r00 * w2, r00 * w1 - r01 * w0,
-            r11 * w2 - r12 * w1, r12 * w0 - r10 * w2, r10 * w1 - r11 * w0,
-            r21 * w2 - r22 * w1, r22 * w0 - r20 * w2, r20 * w1 - r21 * w0,
-            wd0, wd1, wd2,
-        ])
-        return out, [tau0, tau1, tau2]
-
-
-_EYE_3_HALVES = 1.5 * np.eye(3)
-
-
-def _project(y: FloatArray) -> None:
-    """Two Newton–Schulz (Björck) steps towards the polar factor, ``R ← R(3I − RᵀR)/2``, in place.
-
-    For ``R = Q(I + E)`` with ``Q`` in SO(3) and ``E`` symmetric and small,
-    one step leaves an error ``O(‖E‖²)``, two ``O(‖E‖⁴)``: the drift of an
-    RK4 step (``‖E‖ ≲ 1e-4`` even in the fastest refined intervals) is removed
-    to round-off.  The determinant stays +1 (the iteration is continuous and
-    never crosses a singular matrix for ``‖E‖ < 1``).
-    """
-    R = y[6:15].reshape(3, 3)
-    R = R @ (_EYE_3_HALVES - 0.5 * (R.T @ R))
-    y[6:15] = (R @ (_EYE_3_HALVES - 0.5 * (R.T @ R))).ravel()
-
-
-def _outer_result(**values: Any) -> SimulationResult:
-    """A :class:`SimulationResult` from the cascade's samples (only the fields it declares)."""
-    names = {f.name for f in dataclasses.fields(SimulationResult)}
-    missing = [f.name for f in dataclasses.fields(SimulationResult)
-               if f.name not in values and f.default is dataclasses.MISSING
-               and f.default_factory is dataclasses.MISSING]
-    if missing:  # pragma: no cover - a change of SimulationResult this module does not know
-        raise MpcCertError(f"SimulationResult needs fields the cascade does not provide: {missing}.")
-    return SimulationResult(**{k: v for k, v in values.items() if k in names})
-
-
 def _slice_reference(traj: ReferenceTrajectory, sl: slice) -> ReferenceTrajectory:
     values = {f.name: getattr(traj, f.name) for f in dataclasses.fields(ReferenceTrajectory)}
     return ReferenceTrajectory(**{k: (v[sl] if isinstance(v, np.ndarray) else v) for k, v in values.items()})
@@ -1019,15 +446,6 @@ def run_cascade(
     rho0 = float(cert.rho_k[0])
     initial_ok = bool(np.max(np.abs(F @ a_d)) <= rho0 and np.max(np.abs(F @ eta)) <= rho0)
 
-    xs = np.empty((K + 1, STATE_DIM))
-    us = np.empty((K, 3))
-    status: list[str] = []
-    raw: list[str] = []
-    paths: list[Any] = []
-    fallback = np.zeros(K, dtype=bool)
-    solve_s = np.empty(K)
-    iters = np.empty(K, dtype=np.int64)
-    cost = np.empty(K)
     n_sub = np.empty(K, dtype=np.int64)
     unresolved = 0
     # per-interval pieces, concatenated at the end
@@ -1054,19 +472,9 @@ def run_cascade(
         x[FILTER] = eta
         return x
 
-    for k in range(K):
-        xs[k] = measured(k, y)
-        st: MPCStep = mpc.step(xs[k], k)
-        u = np.asarray(st.u, dtype=np.float64)
-        us[k] = u
-        status.append(st.status)
-        raw.append(st.raw_status)
-        paths.append(st.path)
-        fallback[k] = st.fallback
-        solve_s[k] = st.solve_s
-        iters[k] = st.iterations
-        cost[k] = st.cost
-
+    def advance(k: int, x: FloatArray, u: FloatArray) -> FloatArray:
+        """Integrate sampling interval ``k`` under the held ``u``; the next measured error."""
+        nonlocal y, a_d, eta, unresolved
         # set-points on the interval's half-step grid, refined where R_des turns fast
         Mk, level = M, 0
         tr = _slice_reference(traj, slice(2 * M * k, 2 * M * (k + 1) + 1))
@@ -1124,7 +532,10 @@ def run_cascade(
             pr_parts.append(tr.position[-1:])
             Rd_parts.append(sp.R_d[-1:])
             wd_parts.append(sp.omega_d[-1:])
-    xs[K] = measured(K, y)
+        return measured(k + 1, y)
+
+    log = run_mpc(mpc, measured(0, y), K, advance)
+    xs, us = log.x, log.u
 
     # figures on the RK4 grid
     t_nodes = np.concatenate(t_parts)
@@ -1149,22 +560,14 @@ def run_cascade(
     ad = np.concatenate(ad_parts)
     rho_fine = margin.rho(t_fine)
     radius = np.concatenate(rad_parts)
-    gauge = np.max(np.abs(ad @ F.T), axis=1)
     thrust_fine = np.concatenate(Tf_parts)
-    stage = np.einsum("ij,jk,ik->i", xs[:K], cert.Q, xs[:K]) + np.einsum("ij,jk,ik->i", us, cert.R, us)
-    V = cert.terminal_cost(xs)
     wall = time.perf_counter() - t_start
-    arrays = (xs, us, fallback, solve_s, iters, cost, ad, t_fine, rho_fine, radius, gauge, thrust_fine,
-              stage, V, t_nodes, p, v, R, w, T_nodes, taus, att, att_norm, rate_err, p_ref, n_sub)
-    for arr in arrays:
+    for arr in (t_nodes, p, v, R, w, T_nodes, taus, att, att_norm, rate_err, p_ref, n_sub):
         arr.setflags(write=False)
-    outer = _outer_result(
-        controller=controller, backend=mpc.backend, t=h * np.arange(K + 1), x=xs, u=us,
-        status=tuple(status), raw_status=tuple(raw), fallback=fallback, solve_s=solve_s,
-        iterations=iters, cost=cost, stage=stage, V=V, t_fine=t_fine, a_d_fine=ad, rho_fine=rho_fine,
-        constraint_radius_fine=radius, polytope_gauge_fine=gauge, thrust_fine=thrust_fine,
-        T_max=vehicle.T_max, delta=margin.delta, wall_s=wall, extra={"cascade": True, "substeps": M},
-        path=tuple(paths),
+    outer = outer_loop_result(
+        log, mpc, controller=controller, t_fine=t_fine, a_d_fine=ad, rho_fine=rho_fine,
+        constraint_radius_fine=radius, thrust_fine=thrust_fine, T_max=vehicle.T_max, delta=margin.delta,
+        wall_s=wall, extra={"cascade": True, "substeps": M},
     )
     return CascadeResult(
         outer=outer, t=t_nodes, p=p, v=v, R=R, omega=w, p_ref=p_ref, thrust=T_nodes, torque=taus,
@@ -1232,15 +635,10 @@ def simulate_cascade(
     vehicle = scenario.vehicle()
     reference = scenario.reference()
     margin = scenario.margin()
-    sim = scenario.values["simulation"]
-    inner = scenario.values["inner_loop"]
-    if gains is None:
-        gains = AttitudeGains.proportional(
-            vehicle.J, omega_factor=inner["K_omega_factor"], attitude_factor=inner["K_R_factor"], k=inner["k"]
-        )
-    M = sim["substeps"] if substeps is None else substeps
-    initial = InitialCondition.from_scenario(scenario) if x_initial is None else x_initial
-    h = scenario.values["outer_loop"]["h"]
+    gains = scenario.attitude_gains() if gains is None else gains
+    M = scenario.rk4_substeps() if substeps is None else substeps
+    initial = scenario.initial_condition() if x_initial is None else x_initial
+    h = scenario.model().h
     steps = None
     if duration is not None:
         dur = as_scalar("duration", duration, positive=True)
@@ -1314,127 +712,3 @@ def paper_table() -> dict[str, dict[str, Any]]:
     """
     return {k: {"rmse": list(v["rmse"]), "rmse_combined": v["rmse_combined"], "avg_time_ms": v["avg_time_ms"]}
             for k, v in _PAPER_TABLE.items()}
-
-
-_COLORS = {"c-mpc": "tab:blue", "d-mpc": "tab:red", "baseline": "tab:green"}
-
-
-def _figure(size: tuple[float, float]) -> Any:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=size, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def plot_cascade(results: Sequence[CascadeResult], out_dir: str | Path, *, dpi: int = 120) -> list[Path]:
-    r"""Write the case-study figures of cascade runs as PNGs.
-
-    Files: ``cascade_path.png`` (3-D reference and actual paths, start marked,
-    altitude :math:`-z` up), ``cascade_position_errors.png``
-    (:math:`\tilde p` per axis), ``cascade_acceleration.png`` (:math:`a_d`
-    per axis and controller against :math:`\pm\rho(t)/\sqrt3`,
-    :math:`\pm\rho(t)` and the controller's own radius
-    :math:`\pm\rho_{0|k}/\sqrt3`, constant for the Baseline), ``cascade_attitude.png`` (attitude-error angle,
-    log scale) and ``cascade_thrust.png`` (:math:`T(t)` with 0 and
-    :math:`T_{\max}`).
-
-    Parameters
-    ----------
-    results : sequence of CascadeResult
-    out_dir : path
-        Created if missing.
-    dpi : int, optional
-
-    Returns
-    -------
-    list of Path
-    """
-    results = list(results)
-    if not results or not all(isinstance(r, CascadeResult) for r in results):
-        raise InvalidParameterError("results must be a non-empty sequence of CascadeResult.")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths: list[Path] = []
-
-    def color(r: CascadeResult, i: int) -> str:
-        return _COLORS.get(r.controller, f"C{i}")
-
-    fig = _figure((6.5, 5.5))
-    ax = fig.add_subplot(projection="3d")
-    ref = results[0]
-    for i, r in enumerate(results):
-        ax.plot(r.p[:, 0], r.p[:, 1], -r.p[:, 2], color=color(r, i), lw=1.0, label=r.controller)
-    ax.plot(ref.p_ref[:, 0], ref.p_ref[:, 1], -ref.p_ref[:, 2], color="k", lw=1.2, ls="--", label="reference")
-    p0 = results[0].p[0]
-    ax.scatter([p0[0]], [p0[1]], [-p0[2]], color="k", s=30, marker="o", label="start")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("-z (up) [m]")
-    ax.legend(loc="upper left", fontsize=8)
-    paths.append(out / "cascade_path.png")
-    fig.savefig(paths[-1], dpi=dpi)
-
-    fig = _figure((7.5, 6.0))
-    axes = fig.subplots(3, 1, sharex=True)
-    for i, r in enumerate(results):
-        err = r.p_ref - r.p
-        for a, axa in enumerate(axes):
-            axa.plot(r.t, err[:, a], color=color(r, i), lw=1.0, label=r.controller)
-    for a, axa in enumerate(axes):
-        axa.set_ylabel(f"p~_{'xyz'[a]} [m]")
-        axa.grid(True, lw=0.3)
-    axes[0].legend(fontsize=8)
-    axes[-1].set_xlabel("t [s]")
-    paths.append(out / "cascade_position_errors.png")
-    fig.savefig(paths[-1], dpi=dpi)
-
-    fig = _figure((3.2 * len(results) + 1.0, 6.5))
-    axes = fig.subplots(3, len(results), sharex=True, squeeze=False)
-    for c, r in enumerate(results):
-        o = r.outer
-        rho = o.rho_fine
-        for a in range(3):
-            axa = axes[a, c]
-            axa.plot(o.t_fine, o.a_d_fine[:, a], color=color(r, c), lw=0.9, label=f"a_d,{'xyz'[a]}")
-            axa.plot(o.t_fine, rho / np.sqrt(3.0), color="0.4", lw=0.7, ls="--", label="±rho/√3")
-            axa.plot(o.t_fine, -rho / np.sqrt(3.0), color="0.4", lw=0.7, ls="--")
-            axa.plot(o.t_fine, rho, color="k", lw=0.7, label="±rho")
-            axa.plot(o.t_fine, -rho, color="k", lw=0.7)
-            imposed = o.constraint_radius_fine / np.sqrt(3.0)
-            axa.plot(o.t_fine, imposed, color=color(r, c), lw=0.6, ls=":", label="±rho_0|k/√3 (imposed)")
-            axa.plot(o.t_fine, -imposed, color=color(r, c), lw=0.6, ls=":")
-            axa.grid(True, lw=0.3)
-            if c == 0:
-                axa.set_ylabel(f"a_d,{'xyz'[a]} [m/s²]")
-        axes[0, c].set_title(r.controller)
-        axes[-1, c].set_xlabel("t [s]")
-    axes[0, 0].legend(fontsize=7)
-    paths.append(out / "cascade_acceleration.png")
-    fig.savefig(paths[-1], dpi=dpi)
-
-    fig = _figure((7.0, 3.5))
-    axa = fig.add_subplot()
-    for i, r in enumerate(results):
-        axa.semilogy(r.t, np.maximum(r.attitude_error, 1e-16), color=color(r, i), lw=1.0, label=r.controller)
-    axa.set_xlabel("t [s]")
-    axa.set_ylabel("angle of R_e [rad]")
-    axa.grid(True, lw=0.3)
-    axa.legend(fontsize=8)
-    paths.append(out / "cascade_attitude.png")
-    fig.savefig(paths[-1], dpi=dpi)
-
-    fig = _figure((7.0, 3.5))
-    axa = fig.add_subplot()
-    for i, r in enumerate(results):
-        axa.plot(r.outer.t_fine, r.outer.thrust_fine, color=color(r, i), lw=0.9, label=r.controller)
-    axa.axhline(results[0].vehicle.T_max, color="k", lw=0.8, ls="--", label="T_max")
-    axa.axhline(0.0, color="k", lw=0.8)
-    axa.set_xlabel("t [s]")
-    axa.set_ylabel("T [m/s²]")
-    axa.grid(True, lw=0.3)
-    axa.legend(fontsize=8)
-    paths.append(out / "cascade_thrust.png")
-    fig.savefig(paths[-1], dpi=dpi)
-    return paths

@@ -39,10 +39,12 @@ import numpy.typing as npt
 
 from ._validation import as_drag, as_float_array, as_scalar, as_square_psd
 from .errors import DimensionError, InvalidParameterError
+from .so3 import _c_cross, _c_mtv, _c_mv, _components, _stack, orthonormalize, rotation_angle, skew, vee, yaw_rotation
 
 __all__ = [
     "QuadrotorParameters",
     "RigidBodyState",
+    # re-exported from mpccert.so3, their home
     "skew",
     "vee",
     "orthonormalize",
@@ -55,121 +57,6 @@ FloatArray = npt.NDArray[np.float64]
 #: ``z_G``: the world down axis of the NED frame.
 Z_G = np.array([0.0, 0.0, 1.0])
 Z_G.setflags(write=False)
-
-
-# ----------------------------------------------------------------------------- SO(3) helpers
-def skew(a: npt.ArrayLike) -> FloatArray:
-    r"""The skew-symmetric matrix :math:`S(a)` with :math:`S(a)b = a\times b`.
-
-    Parameters
-    ----------
-    a : (..., 3) array_like
-
-    Returns
-    -------
-    (..., 3, 3) ndarray
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> a, b = np.array([1.0, 2.0, 3.0]), np.array([-1.0, 0.5, 2.0])
-    >>> bool(np.allclose(skew(a) @ b, np.cross(a, b)))
-    True
-    """
-    a = np.asarray(a, dtype=np.float64)
-    if a.shape[-1:] != (3,):
-        raise DimensionError(f"a: expected shape (..., 3) but found {a.shape}.")
-    out = np.zeros(a.shape + (3,))
-    out[..., 0, 1] = -a[..., 2]
-    out[..., 0, 2] = a[..., 1]
-    out[..., 1, 0] = a[..., 2]
-    out[..., 1, 2] = -a[..., 0]
-    out[..., 2, 0] = -a[..., 1]
-    out[..., 2, 1] = a[..., 0]
-    return out
-
-
-def vee(M: npt.ArrayLike) -> FloatArray:
-    r"""The inverse of :func:`skew`, applied to the skew-symmetric part of ``M``.
-
-    .. math::
-
-        \operatorname{vee}(M) = \tfrac12\,[M_{32}-M_{23},\ M_{13}-M_{31},\ M_{21}-M_{12}],
-
-    so that ``vee(skew(a)) == a`` and, for a matrix that is skew only up to
-    round-off, the symmetric error is discarded.
-
-    Parameters
-    ----------
-    M : (..., 3, 3) array_like
-
-    Returns
-    -------
-    (..., 3) ndarray
-    """
-    M = np.asarray(M, dtype=np.float64)
-    if M.shape[-2:] != (3, 3):
-        raise DimensionError(f"M: expected shape (..., 3, 3) but found {M.shape}.")
-    return 0.5 * np.stack(
-        [M[..., 2, 1] - M[..., 1, 2], M[..., 0, 2] - M[..., 2, 0], M[..., 1, 0] - M[..., 0, 1]],
-        axis=-1,
-    )
-
-
-def orthonormalize(R: npt.ArrayLike) -> FloatArray:
-    r"""The nearest rotation matrix (the orthogonal polar factor), by SVD.
-
-    For :math:`R = U\Sigma V^\top`, returns :math:`U\,\mathrm{diag}(1, 1, \det UV^\top)V^\top`,
-    the element of SO(3) closest to ``R`` in the Frobenius norm.
-
-    Parameters
-    ----------
-    R : (..., 3, 3) array_like
-
-    Returns
-    -------
-    (..., 3, 3) ndarray
-    """
-    R = np.asarray(R, dtype=np.float64)
-    if R.shape[-2:] != (3, 3):
-        raise DimensionError(f"R: expected shape (..., 3, 3) but found {R.shape}.")
-    U, _, Vt = np.linalg.svd(R)
-    d = np.sign(np.linalg.det(U @ Vt))
-    U = U.copy()
-    U[..., :, 2] *= d[..., None]
-    return U @ Vt
-
-
-def rotation_angle(R: npt.ArrayLike) -> FloatArray:
-    r"""The rotation angle :math:`\theta \in [0, \pi]` of ``R`` in SO(3).
-
-    Computed from :math:`\|R - I\|_F = 2\sqrt2\sin(\theta/2)` as
-    :math:`\theta = 2\arcsin(\|R-I\|_F / (2\sqrt2))`, which is accurate for
-    small angles (unlike :math:`\arccos((\operatorname{tr}R - 1)/2)`).
-
-    Parameters
-    ----------
-    R : (..., 3, 3) array_like
-
-    Returns
-    -------
-    (...) ndarray
-    """
-    R = np.asarray(R, dtype=np.float64)
-    dist = np.linalg.norm(R - np.eye(3), axis=(-2, -1))
-    return 2.0 * np.arcsin(np.clip(dist / (2.0 * np.sqrt(2.0)), 0.0, 1.0))
-
-
-def yaw_rotation(yaw: float) -> FloatArray:
-    r"""The level attitude with heading ``yaw``: a rotation about :math:`z_G`.
-
-    It is the attitude of :class:`~mpccert.reference.FlatReference`'s
-    construction for the hover thrust axis :math:`z_B = z_G`:
-    :math:`x_B = [\cos\psi, \sin\psi, 0]`.
-    """
-    psi = as_scalar("yaw", yaw)
-    c, s = np.cos(psi), np.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _matrix3(name: str, value: Any) -> FloatArray:
@@ -187,6 +74,68 @@ def _matrix3(name: str, value: Any) -> FloatArray:
 def _readonly(arr: FloatArray) -> FloatArray:
     arr.setflags(write=False)
     return arr
+
+
+# ----------------------------------------------------------------------------- the vector field, once
+class _PlantCoefficients:
+    """The parameters of eq. (dynamics) as Python floats and nested lists (for the component form)."""
+
+    __slots__ = ("J", "J_inv", "A", "C", "tau_g", "g", "drag")
+
+    def __init__(self, par: "QuadrotorParameters") -> None:
+        self.J = par.J.tolist()
+        self.J_inv = par.J_inv.tolist()
+        self.A = par.A.tolist()
+        self.C = par.C.tolist()
+        self.tau_g = par.tau_g.tolist()
+        self.g = float(par.g)
+        self.drag = par.drag.tolist()
+
+
+def _passive_torques(co: _PlantCoefficients, v: Any, R9: Any, w: Any) -> tuple[Any, Any, Any]:
+    r"""The torques of eq. (angularvalocity) other than :math:`\tau`, in component form.
+
+    Returns ``(S(Jω)ω, A Rᵀv, Cω)``, each a 3-tuple: the plant adds
+    :math:`S(J\omega)\omega - \tau_g - AR^\top v - C\omega`, the law eq. (tau)
+    cancels them.
+    """
+    w0, w1, w2 = w
+    Jw = _c_mv(co.J, w0, w1, w2)
+    gyro = _c_cross(*Jw, w0, w1, w2)
+    body_v = _c_mtv(R9, *v)
+    return gyro, _c_mv(co.A, *body_v), _c_mv(co.C, w0, w1, w2)
+
+
+def _angular_acceleration(co: _PlantCoefficients, passive: Any, tau: Any) -> tuple[Any, Any, Any]:
+    r""":math:`\dot\omega = J^{-1}(S(J\omega)\omega - \tau_g - AR^\top v - C\omega + \tau)`, component form."""
+    (gy0, gy1, gy2), (a0, a1, a2), (c0, c1, c2) = passive
+    t0, t1, t2 = co.tau_g
+    tau0, tau1, tau2 = tau
+    return _c_mv(co.J_inv, gy0 - t0 - a0 - c0 + tau0, gy1 - t1 - a1 - c1 + tau1, gy2 - t2 - a2 - c2 + tau2)
+
+
+def _rigid_body_field(
+    co: _PlantCoefficients, v: Any, R9: Any, w: Any, T: Any, tau: Any, passive: Any
+) -> tuple[Any, ...]:
+    r"""The 18 components of :math:`(\dot p, \dot v, \dot R, \dot\omega)`, eq. (dynamics): the one implementation.
+
+    :meth:`QuadrotorParameters.derivative` (numpy arrays) and the cascade's
+    RK4 field (Python floats) both evaluate it.
+    """
+    v0, v1, v2 = v
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R9
+    w0, w1, w2 = w
+    dx, dy, dz = co.drag
+    wd0, wd1, wd2 = _angular_acceleration(co, passive, tau)
+    return (
+        v0, v1, v2,
+        -T * r02 - dx * v0, -T * r12 - dy * v1, co.g - T * r22 - dz * v2,
+        # row a of R S(w) is (row a of R) x w
+        r01 * w2 - r02 * w1, r02 * w0 - r00 * w2, r00 * w1 - r01 * w0,
+        r11 * w2 - r12 * w1, r12 * w0 - r10 * w2, r10 * w1 - r11 * w0,
+        r21 * w2 - r22 * w1, r22 * w0 - r20 * w2, r20 * w1 - r21 * w0,
+        wd0, wd1, wd2,
+    )
 
 
 # ----------------------------------------------------------------------------- parameters
@@ -260,6 +209,7 @@ class QuadrotorParameters:
         set_(self, "T_max", T_max)
         set_(self, "J_inv", _readonly(np.linalg.inv(J)))
         set_(self, "D", _readonly(np.diag(drag)))
+        set_(self, "_coefficients", _PlantCoefficients(self))
 
     @classmethod
     def paper(cls) -> QuadrotorParameters:
@@ -315,12 +265,35 @@ class QuadrotorParameters:
                 raise DimensionError(f"{name}: expected shape (..., 3) but found {arr.shape}.")
         if R.shape[-2:] != (3, 3):
             raise DimensionError(f"R: expected shape (..., 3, 3) but found {R.shape}.")
-        v_dot = self.g * Z_G - T[..., None] * R[..., :, 2] - self.drag * v
-        R_dot = R @ skew(w)
-        Jw = w @ self.J.T
-        body_v = np.einsum("...ji,...j->...i", R, v)  # R^T v
-        rhs = np.cross(Jw, w) - self.tau_g - body_v @ self.A.T - w @ self.C.T + tau
-        return v.copy(), v_dot, R_dot, rhs @ self.J_inv.T
+        vc, Rc, wc = _components(v), _components(R, matrix=True), _components(w)
+        passive = _passive_torques(self._coefficients, vc, Rc, wc)
+        out = _rigid_body_field(self._coefficients, vc, Rc, wc, T, _components(tau), passive)
+        return v.copy(), _stack(out[3:6]), _stack(out[6:15], (3, 3)), _stack(out[15:18])
+
+    def angular_acceleration(
+        self, v: npt.ArrayLike, R: npt.ArrayLike, omega: npt.ArrayLike, tau: npt.ArrayLike
+    ) -> FloatArray:
+        r""":math:`\dot\omega = J^{-1}(S(J\omega)\omega - \tau_g - AR^\top v - C\omega + \tau)`, eq. (angularvalocity).
+
+        The last output of :meth:`derivative`, alone.
+
+        Parameters
+        ----------
+        v, omega, tau : (..., 3) array_like
+        R : (..., 3, 3) array_like
+
+        Returns
+        -------
+        (..., 3) ndarray
+        """
+        v, R, w, tau = (np.asarray(x, dtype=np.float64) for x in (v, R, omega, tau))
+        for name, arr in (("v", v), ("omega", w), ("tau", tau)):
+            if arr.shape[-1:] != (3,):
+                raise DimensionError(f"{name}: expected shape (..., 3) but found {arr.shape}.")
+        if R.shape[-2:] != (3, 3):
+            raise DimensionError(f"R: expected shape (..., 3, 3) but found {R.shape}.")
+        vc, Rc, wc, tc = _components(v), _components(R, matrix=True), _components(w), _components(tau)
+        return _stack(_angular_acceleration(self._coefficients, _passive_torques(self._coefficients, vc, Rc, wc), tc))
 
 
 # ----------------------------------------------------------------------------- state

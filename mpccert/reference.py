@@ -42,8 +42,7 @@ import numpy as np
 import numpy.typing as npt
 import sympy
 
-from ._reference_core import (  # noqa: F401 - re-exported: the attitude geometry lived here
-    _HEADING_TOL,
+from ._reference_core import (  # noqa: F401 - re-exported: these names lived here
     _MAX_POSITION_ORDER,
     _MAX_YAW_ORDER,
     _THRUST_TOL,
@@ -51,10 +50,6 @@ from ._reference_core import (  # noqa: F401 - re-exported: the attitude geometr
     FlatOutputReference,
     ReferenceTrajectory,
     _as_times,
-    _attitude_jet_core,
-    _cross_jet,
-    _normalize_jet,
-    _readonly,
     heading_attitude_jet,
 )
 from ._validation import as_drag, as_scalar

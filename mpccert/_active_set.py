@@ -95,11 +95,26 @@ class Condensed:
         self.M = L @ Gamma[N]
         self.MtM = self.M.T @ self.M
         self.c = float(cert.theta * cert.lam)
+        Gst = Gamma[1:].reshape(N * n, nu)
+        Pst = Phi[1:].reshape(N * n, n)
+        self.ball = bool(getattr(fast, "ball", False))
+        if self.ball:
+            # the fast problem's cones (rho_j, v_j), s = b - A z: v_j = -A[rows] z, condensed to V U + W x0
+            heads = np.asarray(fast._lin)
+            rows = (heads[:, None] + np.arange(1, 4)).ravel()
+            Av = -fast.A[rows].toarray()
+            Ax = Av[:, nu : nu + N * n]
+            self.ball_V = Av[:, :nu] + Ax @ Gst
+            self.ball_W = Ax @ Pst
+            self.ball_rho_index = np.asarray(fast._rho_index)
+            self.C = np.zeros((0, nu))
+            self.D = np.zeros((0, n))
+            self.plus = self.minus = self.rho_index = np.zeros(0, dtype=np.intp)
+            self.rows_per_stage = 0
+            return
         # the fast problem's polytope rows, Ain z <= rho[index], z = [U, x_1..x_N, sigma, tau]
         Ain = fast.A[fast._lin].toarray()
         index = np.asarray(fast._rho_index)
-        Gst = Gamma[1:].reshape(N * n, nu)
-        Pst = Phi[1:].reshape(N * n, n)
         Ax = Ain[:, nu : nu + N * n]
         rowsU = Ain[:, :nu] + Ax @ Gst
         rowsX = Ax @ Pst
@@ -150,6 +165,15 @@ class Condensed:
         return hess
 
     # ----------------------------------------------------------------- constraints
+    def strictly_feasible(self, x0: FloatArray, rho: FloatArray, U: FloatArray) -> bool:
+        """Whether inputs ``U`` satisfy every constraint strictly (rows, or the ball's cones)."""
+        if self.ball:
+            v = (self.ball_V @ U + self.ball_W @ x0).reshape(-1, 3)
+            return bool(np.all(np.linalg.norm(v, axis=1) < rho[self.ball_rho_index]))
+        _, lo, hi = self.bounds(x0, rho)
+        v = self.C @ U
+        return bool(np.all(v < hi) and np.all(v > lo))
+
     def bounds(self, x0: FloatArray, rho: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(radius, lower, upper)`` of the two-sided rows: ``lower <= C U <= upper``."""
         r = rho[self.rho_index]
@@ -207,7 +231,13 @@ def kkt_residual(cond: Condensed, U: FloatArray, lam: FloatArray, x0: FloatArray
       active (:math:`\lambda_i > 0`: upper; :math:`< 0`: lower), so the
       one-sided multipliers :math:`\max(\pm\lambda_i, 0)` are non-negative by
       construction.
+
+    For the ball (second-order cones, no rows) it is NaN: this residual is
+    defined for rows only, and the ball's solutions are Clarabel's (or the
+    screen's, whose stationarity is checked in the screen).
     """
+    if cond.ball:
+        return float("nan")
     return max(cond.kkt(U, lam, x0, rho).values())
 
 

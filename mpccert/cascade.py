@@ -1004,7 +1004,6 @@ def run_cascade(
     cert = mpc.certificate
     model = cert.model
     h, gamma = model.h, model.gamma
-    F = cert.polytope.rows
     dt = h / M
     t_start = time.perf_counter()
 
@@ -1017,7 +1016,7 @@ def run_cascade(
     y = np.concatenate([b.p, b.v, b.R.ravel(), b.omega])
     a_d, eta = initial.a_d.copy(), initial.eta.copy()
     rho0 = float(cert.rho_k[0])
-    initial_ok = bool(np.max(np.abs(F @ a_d)) <= rho0 and np.max(np.abs(F @ eta)) <= rho0)
+    initial_ok = bool(float(cert.polytope.gauge(a_d)) <= rho0 and float(cert.polytope.gauge(eta)) <= rho0)
 
     xs = np.empty((K + 1, STATE_DIM))
     us = np.empty((K, 3))
@@ -1147,7 +1146,7 @@ def run_cascade(
     ad = np.concatenate(ad_parts)
     rho_fine = margin.rho(t_fine)
     radius = np.concatenate(rad_parts)
-    gauge = np.max(np.abs(ad @ F.T), axis=1)
+    gauge = np.asarray(cert.polytope.gauge(ad), dtype=np.float64)  # max_j |f_j a_d|, or ||a_d|| for the ball
     thrust_fine = np.concatenate(Tf_parts)
     stage = np.einsum("ij,jk,ik->i", xs[:K], cert.Q, xs[:K]) + np.einsum("ij,jk,ik->i", us, cert.R, us)
     V = cert.terminal_cost(xs)

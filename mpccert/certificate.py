@@ -47,6 +47,7 @@ from .errors import CertificateError, InvalidParameterError, NotMarginallyStable
 from .layout import INPUT_DIM, STATE_DIM, to_block
 from .margin import HGammaCondition, ThrustMargin, hgamma_condition
 from .model import OuterLoopModel
+from .ball import Ball, ball_saturation_level, is_ball
 from .polytope import Polytope
 from .stability import (
     DEFAULT_CIRCLE_TOL,
@@ -272,7 +273,8 @@ class Certificate:
     Attributes
     ----------
     model : OuterLoopModel
-    polytope : Polytope
+    polytope : Polytope or Ball
+        The set U at unit radius (a polytope, or the exact ball of :mod:`mpccert.ball`).
     Q, R : ndarray, (12, 12) and (3, 3)
         Stage weights, block order.
     horizon : int
@@ -327,7 +329,7 @@ class Certificate:
     """
 
     model: OuterLoopModel
-    polytope: Polytope
+    polytope: Polytope | Ball
     Q: FloatArray
     R: FloatArray
     horizon: int
@@ -657,7 +659,9 @@ def _evaluate_checks(c: Certificate) -> tuple[Check, ...]:
     hg = hgamma_condition(c.rho_k, c.model.h_over_gamma)
     rs = rho_star(c.rho_k, c.model.h_over_gamma)
     rel = lambda a, b: abs(a - b) / max(abs(b), np.finfo(float).tiny)  # noqa: E731
-    cube_gauge = c.u_max * float(np.max(np.sum(np.abs(c.polytope.rows), axis=1)))
+    # the gauge of the cube's corner (u_max, u_max, u_max): max_j ||f_j||_1 u_max, or sqrt(3) u_max in the ball
+    corner = math.sqrt(3.0) if is_ball(c.polytope) else float(np.max(np.sum(np.abs(c.polytope.rows), axis=1)))
+    cube_gauge = c.u_max * corner
     lam_def = lambda_value(c.kappa, c.L_u, A, B, c.M_q, c.M_c)
     th_min = theta_bound(c.Q, c.R, c.K)
     th_name = (
@@ -813,8 +817,11 @@ def _certify(
         raise InvalidParameterError(f"model must be an OuterLoopModel; got {type(model).__name__}.")
     if not isinstance(margin, ThrustMargin):
         raise InvalidParameterError(f"margin must be a ThrustMargin; got {type(margin).__name__}.")
-    if not isinstance(polytope, Polytope):
-        raise InvalidParameterError(f"polytope must be a Polytope; got {type(polytope).__name__}.")
+    if not isinstance(polytope, (Polytope, Ball)):
+        raise InvalidParameterError(
+            f"polytope must be a Polytope (mpccert.polytope) or the Ball (mpccert.ball.ball()); "
+            f"got {type(polytope).__name__}."
+        )
     if abs(margin.h - model.h) > 1e-12 * model.h:
         raise InvalidParameterError(
             f"margin.h = {margin.h} differs from model.h = {model.h}: build the ThrustMargin "
@@ -877,7 +884,8 @@ def _certify(
     if rho_bounds is None:
         rho_k = np.asarray(margin.rho_k[:n_rho], dtype=np.float64).copy()
         bounds = rho_star(rho_k, model.h_over_gamma)
-        u_max = bounds.rho_star * c_half
+        # the ball: the largest double with 3 u_max^2 <= rho*^2, exact (paper note 79)
+        u_max = ball_saturation_level(bounds.rho_star) if is_ball(polytope) else bounds.rho_star * c_half
         th_min = theta_bound(Qb, Rm, sg.K)
         theta = theta_factor * th_min
     else:
@@ -901,7 +909,8 @@ def _certify(
             rho_tilde_plus_min=enc["tilde"][0], rho_bar_plus_min=enc["bar"][0], rho_min=enc["min"][0],
             rho_star=enc["imposed"][0], k_tilde=fb.k_tilde, k_bar=fb.k_bar, k_min=fb.k_min, binding=fb.binding,
         )
-        u_max = rig.saturation_level(bounds.rho_star, polytope.rows, prec=prec)
+        u_max = (ball_saturation_level(bounds.rho_star) if is_ball(polytope)
+                 else rig.saturation_level(bounds.rho_star, polytope.rows, prec=prec))
         th_min = rig.theta_min_upper(model, M_c, sg.kappa, Qb, Rm, prec=prec)
         theta = rig.product_upper(theta_factor, th_min, prec=prec)
         timings["rigorous setup"] = time.perf_counter() - t0

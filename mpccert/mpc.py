@@ -56,6 +56,7 @@ import scipy.sparse as sp
 
 from ._active_set import ActiveSetSolver, Condensed, kkt_residual
 from ._validation import as_float_array, as_positive_int, as_scalar
+from .ball import is_ball
 from .certificate import Certificate
 from .errors import InvalidParameterError
 from .layout import ACCELERATION, FILTER, INPUT_DIM, STATE_DIM
@@ -236,8 +237,9 @@ class _FastProblem:
 
         N, n, m = cert.horizon, STATE_DIM, INPUT_DIM
         A, B = cert.A_d, cert.B_d
-        F = cert.polytope.rows
-        p = F.shape[0]
+        ball = is_ball(cert.polytope)
+        F = None if ball else cert.polytope.rows
+        p = 0 if F is None else F.shape[0]
         nu, nx = m * N, n * N
         iu = lambda i: slice(m * i, m * (i + 1))  # noqa: E731
         ix = lambda i: slice(nu + n * (i - 1), nu + n * i)  # noqa: E731  (x_i, i >= 1)
@@ -263,10 +265,12 @@ class _FastProblem:
             Aeq[r, iu(i)] = -B
             if i > 0:
                 Aeq[r, ix(i)] = -A
-        # polytope rows: +-F u_i <= rho_i, +-F a_d,i+1 <= rho_{i+1}, +-F eta_{i+1} <= rho_{i+1}
-        n_lin = 6 * p * N
+        # polytope rows: +-F u_i <= rho_i, +-F a_d,i+1 <= rho_{i+1}, +-F eta_{i+1} <= rho_{i+1};
+        # for the ball, one SOC (rho_j, v) per vector v: ||u_i|| <= rho_i, ||a_d,i+1||, ||eta_i+1|| <= rho_{i+1}
+        n_lin = 12 * N if ball else 6 * p * N
         Ain = sp.lil_matrix((n_lin, nz))
-        rho_index = np.empty(n_lin, dtype=np.intp)
+        rho_index = np.empty(3 * N if ball else n_lin, dtype=np.intp)
+        heads = np.empty(3 * N, dtype=np.intp)
         r0 = 0
         for i in range(N):
             xs = ix(i + 1)
@@ -275,6 +279,12 @@ class _FastProblem:
                 (slice(xs.start + ACCELERATION.start, xs.start + ACCELERATION.stop), i + 1),
                 (slice(xs.start + FILTER.start, xs.start + FILTER.stop), i + 1),
             ):
+                if ball:  # s = b - A z = [rho_j; v] in SOC(4)
+                    heads[r0 // 4] = nx + r0
+                    rho_index[r0 // 4] = j
+                    Ain[r0 + 1 : r0 + 4, cols] = -np.eye(3)
+                    r0 += 4
+                    continue
                 for sign in (1.0, -1.0):
                     Ain[r0 : r0 + p, cols] = sign * F
                     rho_index[r0 : r0 + p] = j
@@ -291,12 +301,15 @@ class _FastProblem:
         self.A = sp.vstack([Aeq.tocsc(), Ain.tocsc(), Asoc.tocsc(), Apow.tocsc()], format="csc")
         self.b = np.zeros(self.A.shape[0])
         self.b[-2] = 1.0
-        self._lin = slice(nx, nx + n_lin)
+        self.ball = ball
+        # the rows of b that carry a radius: all polytope rows, or the head of each ball's cone
+        self._lin: slice | npt.NDArray[np.intp] = heads if ball else slice(nx, nx + n_lin)
         self._rho_index = rho_index
         self._A_d = A
+        constraint_cones = [clarabel.SecondOrderConeT(4)] * (3 * N) if ball else [clarabel.NonnegativeConeT(n_lin)]
         self.cones = [
             clarabel.ZeroConeT(nx),
-            clarabel.NonnegativeConeT(n_lin),
+            *constraint_cones,
             clarabel.SecondOrderConeT(1 + n),
             clarabel.PowerConeT(1.0 / 3.0),
         ]
@@ -421,9 +434,7 @@ class _UnconstrainedScreen:
         if not converged:
             return f"screen: Newton stopped at stationarity {res:.1e} after {self.max_iter} iterations", it, None
         self.last_U = U
-        r, lo, hi = c.bounds(x0, rho)
-        v = c.C @ U
-        if not (np.all(v < hi) and np.all(v > lo)):
+        if not c.strictly_feasible(x0, rho, U):
             return "screen: a constraint is active", it, None
         self.last_kkt = res
         x = c.Phi @ x0 + c.Gamma @ U
@@ -438,8 +449,9 @@ class _CvxpyProblem:
 
         self._cp = cp
         N, n, m = cert.horizon, STATE_DIM, INPUT_DIM
-        F = cert.polytope.rows
-        p = F.shape[0]
+        ball = is_ball(cert.polytope)
+        F = None if ball else cert.polytope.rows
+        p = 1 if F is None else F.shape[0]
         self.x0 = cp.Parameter(n, name="x0_scaled")
         self.rho = cp.Parameter(N + 1, nonneg=True, name="rho_scaled")
         self.y = cp.Parameter(nonneg=True, name="power_cone_y")
@@ -451,10 +463,19 @@ class _CvxpyProblem:
         cons = [
             x[:, 0] == self.x0,
             x[:, 1:] == cert.A_d @ x[:, :N] + cert.B_d @ u,
-            cp.abs(F @ u) <= rho_now,
-            cp.abs(F @ x[ACCELERATION, 1:]) <= rho_next,
-            cp.abs(F @ x[FILTER, 1:]) <= rho_next,
         ]
+        if ball:  # ||u_i|| <= rho_i, ||a_d,i+1|| <= rho_i+1, ||eta_i+1|| <= rho_i+1 (column-wise SOCs)
+            cons += [
+                cp.norm(u, 2, axis=0) <= self.rho[:N],
+                cp.norm(x[ACCELERATION, 1:], 2, axis=0) <= self.rho[1:],
+                cp.norm(x[FILTER, 1:], 2, axis=0) <= self.rho[1:],
+            ]
+        else:
+            cons += [
+                cp.abs(F @ u) <= rho_now,
+                cp.abs(F @ x[ACCELERATION, 1:]) <= rho_next,
+                cp.abs(F @ x[FILTER, 1:]) <= rho_next,
+            ]
         # the same cones as the fast path: sigma >= ||L x_N||, (tau, y, sigma) in the 1/3 power cone
         L = _cholesky_factor(cert.M_c)
         sigma, tau = cp.Variable(name="sigma"), cp.Variable(name="tau")
@@ -621,6 +642,12 @@ class TrackingMPC:
             )
         if backend not in BACKENDS:
             raise InvalidParameterError(f"backend must be one of {', '.join(map(repr, BACKENDS))}; got {backend!r}.")
+        if backend == "active-set" and is_ball(certificate.polytope):
+            raise InvalidParameterError(
+                "backend='active-set' solves linear constraint rows only, and the ball's constraints "
+                "||u|| <= rho, ||a_d|| <= rho, ||eta|| <= rho are second-order cones: use backend='fast' "
+                "(Clarabel) or 'cvxpy' for the ball, or a polytope (e.g. 'dodecahedron') for the active set."
+            )
         if not (np.all(np.isfinite([certificate.lam, certificate.theta])) and certificate.rho_star > 0):
             raise InvalidParameterError(
                 "the certificate has no terminal cost (rho* <= 0, so lambda is undefined): "

@@ -67,6 +67,8 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 import numpy.typing as npt
 
+from .ball import is_ball
+
 __all__ = ["RigorousProof", "DEFAULT_PRECISION", "plant_enclosure", "rho_star_enclosure", "rigorous_checks"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -818,17 +820,19 @@ def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any
         stored = arb(float(c.bounds.rho_star))
         imp = rs["imposed"]
         rs_margin = (_lo(arb(imp[0]) - stored), _hi(arb(imp[1]) - stored))
-        l1 = arb(0)
-        rows = np.asarray(c.polytope.rows, dtype=np.float64)
-        l1s = []
-        for row in rows:
-            s = arb(0)
-            for v in row:
-                s += abs(arb(float(v)))
-            l1s.append(s)
-        l1 = l1s[0]
-        for s in l1s[1:]:
-            l1 = l1.max(s)
+        if is_ball(c.polytope):
+            l1 = arb(3).sqrt()  # the ball: the cube's corner has norm sqrt(3) u_max
+        else:
+            rows = np.asarray(c.polytope.rows, dtype=np.float64)
+            l1s = []
+            for row in rows:
+                s = arb(0)
+                for v in row:
+                    s += abs(arb(float(v)))
+                l1s.append(s)
+            l1 = l1s[0]
+            for s in l1s[1:]:
+                l1 = l1.max(s)
         gauge = arb(float(c.u_max)) * l1
         if c.bounds.rho_star > 0:
             cube_margin_b = (stored - gauge) / stored

@@ -314,7 +314,6 @@ def simulate_outer_loop(
     cert = mpc.certificate
     model = cert.model
     h, gamma = model.h, model.gamma
-    F = cert.polytope.rows
     t_start = time.perf_counter()
 
     xs = np.empty((K + 1, STATE_DIM))
@@ -353,7 +352,7 @@ def simulate_outer_loop(
     t_fine = (h * np.arange(K)[:, None] + tau[None, :]).ravel()
     rho_fine = margin.rho(t_fine)
     radius = np.repeat(np.asarray(cert.rho_k[:K]), S)
-    gauge = np.max(np.abs(ad @ F.T), axis=1)
+    gauge = np.asarray(cert.polytope.gauge(ad), dtype=np.float64)  # max_j |f_j a_d|, or ||a_d|| for the ball
     thrust = np.linalg.norm(ad + reference.thrust_vector(t_fine), axis=1)
     if disturbance is not None:
         thrust = float(disturbance.thrust_gain) * thrust

@@ -422,3 +422,94 @@ def test_saturated_law_leaves_the_ball_input_set_with_twice_u_max(paper_certific
     u = np.clip(c.K @ x, -2 * c.u_max, 2 * c.u_max)
     assert not bool(ball_input_set(x[6:9], x[9:12], c.rho_k[k], c.rho_k[k + 1], c.model.h_over_gamma).contains(u))
     report("ball fallback at 2 u_max", k=k, u=u, norm_u=float(np.linalg.norm(u)), rho_k=float(c.rho_k[k]))
+
+
+# ------------------------------------------------------- certificate and MPC on the ball
+@pytest.fixture(scope="module")
+def ball_certificate(paper):
+    from mpccert.certificate import certify
+
+    o = paper.values["outer_loop"]
+    return certify(paper.model(), paper.margin(), ball(), o["Q"], o["R"], o["horizon"], Q_layout=o["Q_layout"])
+
+
+def test_the_ball_certificate_is_the_dodecahedron_certificate(ball_certificate, paper_certificate):
+    """Theorem 3 for the ball: every check holds and every number equals the dodecahedron's (u_max to 1 ulp)."""
+    b, d = ball_certificate, paper_certificate
+    assert d.polytope.name == "dodecahedron" and b.polytope.name == "ball"
+    assert all(ch.holds for ch in b.checks)
+    assert b.rho_star == d.rho_star
+    assert b.u_max <= b.rho_star / math.sqrt(3) and 3 * Fraction(b.u_max) ** 2 <= Fraction(b.rho_star) ** 2
+    assert b.u_max == pytest.approx(d.u_max, rel=4e-16)
+    for name in ("lam", "theta", "L_u", "kappa"):
+        assert getattr(b, name) == pytest.approx(getattr(d, name), rel=1e-15), name
+    np.testing.assert_array_equal(b.K, d.K)
+
+
+def test_certify_rejects_a_set_that_is_neither_polytope_nor_ball(paper):
+    from mpccert.certificate import certify
+
+    o = paper.values["outer_loop"]
+    with pytest.raises(InvalidParameterError, match="Polytope .* or the Ball"):
+        certify(paper.model(), paper.margin(), "ball", o["Q"], o["R"], o["horizon"])
+
+
+def test_rigorous_ball_certificate_proves_every_check(paper):
+    from mpccert.certificate import certify
+
+    o = paper.values["outer_loop"]
+    c = certify(paper.model(), paper.margin(), ball(), o["Q"], o["R"], o["horizon"], Q_layout=o["Q_layout"],
+                rigorous=True)
+    assert all(ch.status == "proved" for ch in c.checks), [(ch.key, ch.status) for ch in c.checks]
+    assert 3 * Fraction(c.u_max) ** 2 <= Fraction(c.rho_star) ** 2
+
+
+def _constrained_state():
+    x = np.zeros(12)
+    x[:3] = [5.0, -3.0, 1.0]  # 6 m off: the unconstrained optimum would leave the ball
+    return x
+
+
+@pytest.mark.parametrize("backends", [("fast",), pytest.param(("fast", "cvxpy"), marks=pytest.mark.slow)])
+def test_mpc_imposes_the_ball_as_second_order_cones(ball_certificate, backends):
+    """The cone back ends: the predicted u_i, a_d,i+1, eta_i+1 lie in their balls, one is active, and they agree
+    (cvxpy's compile takes ~5 s: that comparison is in the slow suite)."""
+    from mpccert.mpc import TrackingMPC
+
+    c = ball_certificate
+    x = _constrained_state()
+    steps = {be: TrackingMPC(c, backend=be).step(x, 0) for be in backends}
+    rho = c.rho_k[: c.horizon + 1]
+    for be, st_ in steps.items():
+        assert st_.optimal and not st_.fallback, be
+        nu = np.linalg.norm(st_.u_pred, axis=1)
+        na = np.linalg.norm(st_.x_pred[1:, 6:9], axis=1)
+        ne = np.linalg.norm(st_.x_pred[1:, 9:12], axis=1)
+        assert np.all(nu <= rho[:-1] * (1 + 1e-7)) and np.all(na <= rho[1:] * (1 + 1e-7))
+        assert np.all(ne <= rho[1:] * (1 + 1e-7))
+        assert np.max(nu / rho[:-1]) > 1 - 1e-6  # the input ball is active: this is a constrained step
+    if "cvxpy" in steps:
+        np.testing.assert_allclose(steps["fast"].u_pred, steps["cvxpy"].u_pred, atol=1e-4 * rho[0])
+
+
+def test_mpc_screen_hands_a_ball_constrained_step_to_the_solver(ball_certificate):
+    """The unconstrained screen checks the cones strictly: a constrained step goes to Clarabel, a small one not."""
+    from mpccert.mpc import TrackingMPC
+
+    mpc = TrackingMPC(ball_certificate)
+    big = mpc.step(_constrained_state(), 0)
+    assert str(getattr(big.path, "value", big.path)) == "interior-point"
+    small = np.zeros(12)
+    small[0] = 1e-3
+    step = mpc.step(small, 0)
+    assert str(getattr(step.path, "value", step.path)) == "screen" and step.optimal
+    ref = TrackingMPC(ball_certificate, screen=False).step(small, 0)
+    np.testing.assert_allclose(step.u, ref.u, atol=1e-7)
+    assert math.isnan(step.kkt_residual) or step.kkt_residual <= 1e-6
+
+
+def test_active_set_back_end_declines_the_ball(ball_certificate):
+    from mpccert.mpc import TrackingMPC
+
+    with pytest.raises(InvalidParameterError, match="second-order cones: use backend='fast'"):
+        TrackingMPC(ball_certificate, backend="active-set")

@@ -106,6 +106,10 @@ class Condensed:
             Ax = Av[:, nu : nu + N * n]
             self.ball_V = Av[:, :nu] + Ax @ Gst
             self.ball_W = Ax @ Pst
+            # the cones on a_d,1 and eta_1 carry A_d x_k in b (see _FastProblem)
+            where = {int(r): q for q, r in enumerate(rows)}
+            for r, a_row in zip(np.asarray(fast._x0_rows), np.asarray(fast._x0_map)):
+                self.ball_W[where[int(r)]] += a_row
             self.ball_rho_index = np.asarray(fast._rho_index)
             self.C = np.zeros((0, nu))
             self.D = np.zeros((0, n))

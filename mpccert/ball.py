@@ -51,6 +51,7 @@ __all__ = [
     "ball",
     "BALL_NAME",
     "is_ball",
+    "constraint_set_by_name",
     "BallImage",
     "BallInputSet",
     "lemma2_ball",
@@ -156,6 +157,26 @@ def ball() -> Ball:
 def is_ball(shape: Any) -> bool:
     """Whether ``shape`` is the ball (a :class:`Ball`), rather than a polytope."""
     return isinstance(shape, Ball)
+
+
+def constraint_set_by_name(name: str) -> Any:
+    """The set :math:`\mathscr U` named in a scenario: :func:`ball` for ``"ball"``, else :func:`~mpccert.polytope.polytope_by_name`.
+
+    Raises
+    ------
+    InvalidParameterError
+        For an unknown name; the message lists ``"ball"`` with the polytope names.
+    """
+    from .polytope import polytope_by_name
+
+    if not isinstance(name, str):
+        raise InvalidParameterError(f"polytope must be a name (str); got {type(name).__name__} {name!r}.")
+    if name == BALL_NAME:
+        return ball()
+    try:
+        return polytope_by_name(name)
+    except InvalidParameterError as exc:
+        raise InvalidParameterError(f"{exc} Or 'ball' for the exact constraint ||a_d|| <= rho.") from None
 
 
 @dataclass(frozen=True, eq=False)

@@ -271,6 +271,8 @@ class _FastProblem:
         Ain = sp.lil_matrix((n_lin, nz))
         rho_index = np.empty(3 * N if ball else n_lin, dtype=np.intp)
         heads = np.empty(3 * N, dtype=np.intp)
+        x0_rows: list[int] = []
+        x0_map: list[FloatArray] = []
         r0 = 0
         for i in range(N):
             xs = ix(i + 1)
@@ -282,7 +284,16 @@ class _FastProblem:
                 if ball:  # s = b - A z = [rho_j; v] in SOC(4)
                     heads[r0 // 4] = nx + r0
                     rho_index[r0 // 4] = j
-                    Ain[r0 + 1 : r0 + 4, cols] = -np.eye(3)
+                    if i == 0 and cols.start >= nu:
+                        # a_d,1 and eta_1 written out as (A_d x_k + B_d u_0)[block]: the cone then bounds
+                        # the state the plant reaches exactly, not the prediction x_1 (which meets the
+                        # dynamics only to the solver's feasibility tolerance, ~1e-6 m/s^2 here)
+                        block = slice(cols.start - xs.start, cols.stop - xs.start)
+                        Ain[r0 + 1 : r0 + 4, iu(0)] = -B[block]
+                        x0_rows.extend(range(nx + r0 + 1, nx + r0 + 4))
+                        x0_map.append(A[block])
+                    else:
+                        Ain[r0 + 1 : r0 + 4, cols] = -np.eye(3)
                     r0 += 4
                     continue
                 for sign in (1.0, -1.0):
@@ -302,6 +313,9 @@ class _FastProblem:
         self.b = np.zeros(self.A.shape[0])
         self.b[-2] = 1.0
         self.ball = ball
+        # rows of b that carry A_d x_k (the ball's cones on a_d,1 and eta_1), and their rows of A_d
+        self._x0_rows = np.asarray(x0_rows, dtype=np.intp)
+        self._x0_map = np.vstack(x0_map) if x0_map else np.zeros((0, n))
         # the rows of b that carry a radius: all polytope rows, or the head of each ball's cone
         self._lin: slice | npt.NDArray[np.intp] = heads if ball else slice(nx, nx + n_lin)
         self._rho_index = rho_index
@@ -335,6 +349,7 @@ class _FastProblem:
         b = self.b
         b[:STATE_DIM] = self._A_d @ (x0 / scale)
         b[self._lin] = rho[self._rho_index] / scale
+        b[self._x0_rows] = self._x0_map @ (x0 / scale)
         # (tau', y, sigma') in the power cone with y = scale^(-1/2):
         # tau' y^2 >= sigma'^3  <=>  scale^2 tau' >= (scale sigma')^3, so the
         # unscaled tau = scale^2 tau' and the cost q stays fixed.

@@ -32,6 +32,7 @@ import numpy.typing as npt
 
 from . import constraints
 from ._validation import as_scalar
+from .ball import Ball, constraint_set_by_name, is_ball
 from .errors import InvalidParameterError
 from .polytope import (
     Polytope,
@@ -40,7 +41,6 @@ from .polytope import (
     icosahedron,
     maximize_inscribed_cube,
     octahedron,
-    polytope_by_name,
     sphere_polytope,
 )
 
@@ -57,6 +57,10 @@ __all__ = [
     "plot_polytope",
     "plot_tradeoff",
     "write_plots",
+    "ClosedLoopRow",
+    "DEFAULT_STUDY_SETS",
+    "study_initial_errors",
+    "closed_loop_tradeoff",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -107,18 +111,27 @@ class TradeoffRow:
         :math:`\rho^*` was given; ``None`` otherwise.  :math:`u_{\max} \le 0`
         means that Lemma 4 gives no time-invariant set :math:`\mathscr U''`
         (the h/γ condition fails), for every polytope.
+    cones : int
+        Second-order cones per prediction step: 0 for a polytope, 3 for the
+        ball (:math:`\|u_i\| \le \rho_i`, :math:`\|a_{d,i+1}\|, \|\eta_{i+1}\| \le \rho_{i+1}`,
+        each a cone of dimension 4), whose ``rows`` is 0 and ``facets``
+        infinite: the limit row of the table.
     """
 
     name: str
-    facets: int
+    facets: int | float
     rows: int
     inradius: float
     volume_fraction: float
     cube_halfwidth: float
     u_max: float | None = None
+    cones: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        """Keys ``name, facets, rows, inradius, volume_fraction, cube_halfwidth`` and ``u_max`` when known."""
+        """Keys ``name, facets, rows, inradius, volume_fraction, cube_halfwidth, cones`` and ``u_max`` when known.
+
+        The ball's ``facets`` is ``float('inf')`` (JSON ``Infinity``).
+        """
         d: dict[str, Any] = {
             "name": self.name,
             "facets": self.facets,
@@ -126,6 +139,7 @@ class TradeoffRow:
             "inradius": self.inradius,
             "volume_fraction": self.volume_fraction,
             "cube_halfwidth": self.cube_halfwidth,
+            "cones": self.cones,
         }
         if self.u_max is not None:
             d["u_max"] = self.u_max
@@ -161,8 +175,9 @@ def polytope_tradeoff(
 
     Parameters
     ----------
-    polytopes : iterable of Polytope or str, optional
-        Polytopes, or names for :func:`~mpccert.polytope.polytope_by_name`;
+    polytopes : iterable of Polytope, Ball or str, optional
+        Polytopes, the ball (:func:`~mpccert.ball.ball`), or names for
+        :func:`~mpccert.ball.constraint_set_by_name` (``"ball"`` included);
         default :func:`default_polytopes`.
     scenario : Scenario, optional
         Gives :math:`\rho^*` (:func:`scenario_rho_star`) and hence
@@ -209,14 +224,14 @@ def polytope_tradeoff(
     out = []
     for item in items:
         if isinstance(item, str):
-            P = polytope_by_name(item)
-        elif isinstance(item, Polytope):
+            P = constraint_set_by_name(item)
+        elif isinstance(item, (Polytope, Ball)):
             P = item
         else:
             raise InvalidParameterError(
-                f"polytopes must hold Polytope objects or polytope names; got {type(item).__name__} {item!r}."
+                f"polytopes must hold Polytope objects, the Ball or names; got {type(item).__name__} {item!r}."
             )
-        if orient:
+        if orient and not is_ball(P):  # the ball's cube is the same in every orientation
             P = maximize_inscribed_cube(P).polytope
         out.append(
             TradeoffRow(
@@ -227,6 +242,7 @@ def polytope_tradeoff(
                 volume_fraction=P.volume_fraction,
                 cube_halfwidth=P.cube_halfwidth,
                 u_max=None if rs is None else rs * P.cube_halfwidth,
+                cones=3 * P.cones_per_set if is_ball(P) else 0,
             )
         )
     return tuple(out)
@@ -320,6 +336,8 @@ def plot_polytope(
 
 
 def _family(name: str) -> str:
+    if name == "ball":
+        return "ball"  # drawn as the limit lines 1 and 1/sqrt(3), not as a point (infinitely many facets)
     if name.startswith("sphere-fibonacci"):
         return "Fibonacci"
     if name.startswith("geodesic"):
@@ -363,7 +381,7 @@ def plot_tradeoff(table: Sequence[TradeoffRow], path: str | Path, *, dpi: int = 
             for r in rows:
                 ax.annotate(r.name, (r.facets, r.volume_fraction), textcoords="offset points", xytext=(4, 4), fontsize=7)
     ax.axhline(1.0 / math.sqrt(3.0), color="tab:red", linestyle="--", linewidth=0.8, label=r"$1/\sqrt{3}$")
-    ax.axhline(1.0, color="tab:blue", linestyle=":", linewidth=0.8)
+    ax.axhline(1.0, color="tab:blue", linestyle=":", linewidth=0.8, label="the ball (volume fraction 1)")
     ax.set_xscale("log")
     ax.set_xlabel("facets (2 x rows per prediction step)")
     ax.set_ylabel("fraction of the unit ball / half-width")
@@ -380,11 +398,13 @@ def plot_tradeoff(table: Sequence[TradeoffRow], path: str | Path, *, dpi: int = 
 def write_plots(
     directory: str | Path,
     table: Sequence[TradeoffRow],
-    polytopes: Sequence[Polytope],
+    polytopes: Sequence[Polytope | Ball],
     *,
     dpi: int = 120,
 ) -> tuple[Path, ...]:
     """Write ``<name>.png`` for each polytope and ``tradeoff.png`` into ``directory`` (created if needed).
+
+    The ball gets no picture of its own (it is the wireframe sphere of the others).
 
     Returns
     -------
@@ -393,6 +413,187 @@ def write_plots(
     """
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    files = [plot_polytope(P, d / f"{P.name}.png", dpi=dpi) for P in polytopes]
+    files = [plot_polytope(P, d / f"{P.name}.png", dpi=dpi) for P in polytopes if not is_ball(P)]
     files.append(plot_tradeoff(table, d / "tradeoff.png", dpi=dpi))
     return tuple(files)
+
+
+# ---------------------------------------------------------------- closed loop
+DEFAULT_STUDY_SETS = ("cube", "dodecahedron", "icosahedron", "geodesic-4", "ball")
+"""The sets of the closed-loop study: the D-MPC cube, the paper's dodecahedron, the icosahedron, the finest
+sphere polytope Clarabel solves reliably (geodesic-4, 160 rows per step; ``sphere-fibonacci-362`` ends
+``InsufficientProgress`` at constrained steps, paper note 80) and the exact ball."""
+
+
+def study_initial_errors(reference: Any, *, factor: float = 3.0) -> dict[str, FloatArray]:
+    r"""The two initial errors of the closed-loop study.
+
+    ``"rest"``: at rest at the world origin
+    (:func:`~mpccert.simulate.initial_error_at_rest`); ``"rest x<factor>"``:
+    the same position and velocity errors ``factor`` times larger
+    (a :math:`\tilde p, \tilde v` of 3× the size keeps the constraints
+    active about 2.5× longer on the paper scenario), with
+    :math:`a_d = \eta = 0`.
+    """
+    from .simulate import initial_error_at_rest
+
+    factor = as_scalar("factor", factor, positive=True)
+    x0 = initial_error_at_rest(reference)
+    far = x0.copy()
+    far[:6] *= factor
+    return {"rest": x0, f"rest x{factor:g}": far}
+
+
+@dataclass(frozen=True)
+class ClosedLoopRow:
+    r"""One set and one initial error of :func:`closed_loop_tradeoff`.
+
+    Attributes
+    ----------
+    name : str
+        The set (a polytope name or ``"ball"``).
+    initial : str
+        The initial error's label (:func:`study_initial_errors`).
+    loop : str
+        ``"outer"`` (the outer loop alone) or ``"cascade"``.
+    rows, cones : int
+        Two-sided linear rows and second-order cones per prediction step.
+    volume_fraction, u_max : float
+        As in :class:`TradeoffRow` (:math:`u_{\max}` from the certificate).
+    rmse : (3,) tuple of float
+        Position RMSE per axis [m].
+    rmse_combined : float
+        :math:`\sqrt{\sum_i \mathrm{rmse}_i^2}` [m].
+    median_ms, mean_ms, max_ms : float
+        MPC solve time per step [ms] (wall clock; the screen solves most
+        unconstrained steps).
+    constrained_median_ms : float
+        Median over the steps the interior-point solver took (the screen
+        found a constraint active) [ms]; NaN if there were none.
+    constrained_steps : int
+        Steps that went to the interior-point solver.
+    fallbacks : int
+        Steps that ended in :math:`\mathrm{sat}(Kx)` (no optimal solve).
+    checks_hold : bool
+        Whether every closed-loop check of the run holds.
+    """
+
+    name: str
+    initial: str
+    loop: str
+    rows: int
+    cones: int
+    volume_fraction: float
+    u_max: float
+    rmse: tuple[float, float, float]
+    rmse_combined: float
+    median_ms: float
+    mean_ms: float
+    max_ms: float
+    constrained_median_ms: float
+    constrained_steps: int
+    fallbacks: int
+    checks_hold: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """All fields, ``rmse`` as a list."""
+        d = dict(self.__dict__)
+        d["rmse"] = list(self.rmse)
+        return d
+
+
+def _path_name(step_path: Any) -> str:
+    return str(getattr(step_path, "value", step_path))
+
+
+def closed_loop_tradeoff(
+    scenario: "Scenario",
+    sets: Iterable[str] = DEFAULT_STUDY_SETS,
+    *,
+    initial_errors: dict[str, Any] | None = None,
+    cascade: bool = False,
+    backend: str = "fast",
+) -> tuple[ClosedLoopRow, ...]:
+    r"""Tracking and solve time of the MPC with each set :math:`\mathscr U`, from each initial error.
+
+    Every run uses the scenario's model, thrust margin, weights, horizon and
+    certificate settings; only :math:`\mathscr U` changes (the certificate
+    numbers are the same for the cube, the dodecahedron and the ball, whose
+    :math:`u_{\max} = \rho^*/\sqrt3`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    sets : iterable of str, optional
+        Names for :func:`~mpccert.ball.constraint_set_by_name`; default
+        :data:`DEFAULT_STUDY_SETS`.
+    initial_errors : dict of str to (12,) array_like, optional
+        Outer-loop initial errors by label; default
+        :func:`study_initial_errors`.  With ``cascade=True`` only their
+        position and velocity parts are used (the vehicle starts at
+        :math:`p = \bar p(0) - \tilde p`, :math:`v = \bar v(0) - \tilde v`, level).
+    cascade : bool, optional
+        Run the full cascade (:mod:`mpccert.cascade`) instead of the outer
+        loop alone.
+    backend : {"fast", "cvxpy", "active-set"}, optional
+        MPC back end (the active-set one declines the ball).
+
+    Returns
+    -------
+    tuple of ClosedLoopRow
+        Sets in order, each with every initial error.
+    """
+    from .certificate import certify
+    from .mpc import TrackingMPC
+    from .simulate import simulate_outer_loop
+
+    reference, margin, model = scenario.reference(), scenario.margin(), scenario.model()
+    o = scenario.values["outer_loop"]
+    settings = scenario.values["certificate"]
+    errors = study_initial_errors(reference) if initial_errors is None else dict(initial_errors)
+    out = []
+    for name in sets:
+        U = constraint_set_by_name(name)
+        cert = certify(model, margin, U, o["Q"], o["R"], o["horizon"], Q_layout=o["Q_layout"],
+                       mc_method=settings["mc_method"], kappa_fraction=settings["kappa_fraction"],
+                       lu_factor=settings["lu_factor"], theta_factor=settings["theta_factor"])
+        for label, x0 in errors.items():
+            x0 = np.asarray(x0, dtype=np.float64)
+            mpc = TrackingMPC(cert, backend=backend)  # type: ignore[arg-type]
+            paths: list[str] = []
+            step = mpc.step
+
+            def recorded(x: Any, k: int, _step: Any = step, _paths: list[str] = paths) -> Any:
+                result = _step(x, k)
+                _paths.append(_path_name(result.path))
+                return result
+
+            mpc.step = recorded  # type: ignore[method-assign]  # records which path solved each step
+            if cascade:
+                run = _cascade_run(scenario, mpc, x0, name)
+                loop = "cascade"
+            else:
+                run = simulate_outer_loop(mpc, reference, margin, x0, controller=name)
+                loop = "outer"
+            solve_ms = np.asarray(run.solve_s, dtype=np.float64) * 1e3
+            # the steps the screen did not solve (a constraint active, or the screen off): the solver's own work
+            ipm = np.asarray([p != "screen" for p in paths[-solve_ms.size:]], dtype=bool)
+            if ipm.size != solve_ms.size:  # pragma: no cover - one path per step
+                raise AssertionError(f"recorded {ipm.size} paths for {solve_ms.size} steps")
+            rmse = tuple(float(v) for v in run.rmse)
+            out.append(ClosedLoopRow(
+                name=U.name, initial=label, loop=loop,
+                rows=U.rows_per_set, cones=3 * U.cones_per_set if is_ball(U) else 0,
+                volume_fraction=float(U.volume_fraction), u_max=float(cert.u_max),
+                rmse=rmse, rmse_combined=float(run.rmse_combined),
+                median_ms=float(np.median(solve_ms)), mean_ms=float(np.mean(solve_ms)), max_ms=float(np.max(solve_ms)),
+                constrained_median_ms=float(np.median(solve_ms[ipm])) if np.any(ipm) else math.nan,
+                constrained_steps=int(np.sum(ipm)), fallbacks=int(np.sum(run.fallback)),
+                checks_hold=all(c.holds for c in run.checks()),
+            ))
+    return tuple(out)
+
+
+def _cascade_run(scenario: Any, mpc: Any, x0: FloatArray, name: str) -> Any:
+    """The cascade of ``scenario`` under ``mpc`` from the outer-loop error ``x0`` (see :func:`closed_loop_tradeoff`)."""
+    raise InvalidParameterError("the cascade study needs the cascade engine with a given MPC (not wired yet).")

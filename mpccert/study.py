@@ -128,7 +128,7 @@ class TradeoffRow:
     cones: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        """Keys ``name, facets, rows, inradius, volume_fraction, cube_halfwidth, cones`` and ``u_max`` when known.
+        """Keys ``name, facets, rows, inradius, volume_fraction, cube_halfwidth``; ``cones`` for the ball; ``u_max`` when known.
 
         The ball's ``facets`` is ``float('inf')`` (JSON ``Infinity``).
         """
@@ -139,8 +139,9 @@ class TradeoffRow:
             "inradius": self.inradius,
             "volume_fraction": self.volume_fraction,
             "cube_halfwidth": self.cube_halfwidth,
-            "cones": self.cones,
         }
+        if self.cones:
+            d["cones"] = self.cones
         if self.u_max is not None:
             d["u_max"] = self.u_max
         return d

@@ -160,7 +160,7 @@ def is_ball(shape: Any) -> bool:
 
 
 def constraint_set_by_name(name: str) -> Any:
-    """The set :math:`\mathscr U` named in a scenario: :func:`ball` for ``"ball"``, else :func:`~mpccert.polytope.polytope_by_name`.
+    r"""The set :math:`\mathscr U` named in a scenario: :func:`ball` for ``"ball"``, else :func:`~mpccert.polytope.polytope_by_name`.
 
     Raises
     ------

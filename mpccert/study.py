@@ -514,6 +514,7 @@ def closed_loop_tradeoff(
     initial_errors: dict[str, Any] | None = None,
     cascade: bool = False,
     backend: str = "fast",
+    steps: int | None = None,
 ) -> tuple[ClosedLoopRow, ...]:
     r"""Tracking and solve time of the MPC with each set :math:`\mathscr U`, from each initial error.
 
@@ -538,6 +539,9 @@ def closed_loop_tradeoff(
         loop alone.
     backend : {"fast", "cvxpy", "active-set"}, optional
         MPC back end (the active-set one declines the ball).
+    steps : int, optional
+        Run only the first ``steps`` samples (default: the whole scenario);
+        for smoke tests.
 
     Returns
     -------
@@ -571,10 +575,10 @@ def closed_loop_tradeoff(
 
             mpc.step = recorded  # type: ignore[method-assign]  # records which path solved each step
             if cascade:
-                run = _cascade_run(scenario, mpc, x0, name)
+                run = _cascade_run(scenario, mpc, x0, name, steps)
                 loop = "cascade"
             else:
-                run = simulate_outer_loop(mpc, reference, margin, x0, controller=name)
+                run = simulate_outer_loop(mpc, reference, margin, x0, controller=name, steps=steps)
                 loop = "outer"
             solve_ms = np.asarray(run.solve_s, dtype=np.float64) * 1e3
             # the steps the screen did not solve (a constraint active, or the screen off): the solver's own work
@@ -595,6 +599,6 @@ def closed_loop_tradeoff(
     return tuple(out)
 
 
-def _cascade_run(scenario: Any, mpc: Any, x0: FloatArray, name: str) -> Any:
+def _cascade_run(scenario: Any, mpc: Any, x0: FloatArray, name: str, steps: int | None) -> Any:
     """The cascade of ``scenario`` under ``mpc`` from the outer-loop error ``x0`` (see :func:`closed_loop_tradeoff`)."""
     raise InvalidParameterError("the cascade study needs the cascade engine with a given MPC (not wired yet).")

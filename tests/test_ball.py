@@ -513,3 +513,36 @@ def test_active_set_back_end_declines_the_ball(ball_certificate):
 
     with pytest.raises(InvalidParameterError, match="second-order cones: use backend='fast'"):
         TrackingMPC(ball_certificate, backend="active-set")
+
+
+# ------------------------------------------------------------------ the study (smoke)
+def test_tradeoff_table_ends_with_the_ball_as_limit_row(paper):
+    from mpccert.study import polytope_tradeoff
+
+    rows = polytope_tradeoff(["cube", "dodecahedron", "ball"], scenario=paper)
+    by = {r.name: r for r in rows}
+    b = by["ball"]
+    assert (b.rows, b.cones, b.facets, b.volume_fraction, b.inradius) == (0, 3, math.inf, 1.0, 1.0)
+    assert b.u_max == pytest.approx(by["dodecahedron"].u_max, rel=1e-15) == pytest.approx(by["cube"].u_max, rel=1e-15)
+    assert b.to_dict()["cones"] == 3 and "cones" not in by["cube"].to_dict()
+    assert polytope_tradeoff(["ball"], rho_star=6.0, orient=True)[0].cube_halfwidth == pytest.approx(1 / math.sqrt(3))
+
+
+def test_closed_loop_study_smoke(paper):
+    """A 30-step smoke run of the study: every row has its set's cost figures (the convergence check of a
+    30-step run cannot hold, so checks_hold is not asserted here; the slow example runs the whole scenario)."""
+    from mpccert.study import closed_loop_tradeoff, study_initial_errors
+
+    errors = study_initial_errors(paper.reference())
+    assert set(errors) == {"rest", "rest x3"}
+    np.testing.assert_allclose(errors["rest x3"][:6], 3 * errors["rest"][:6])
+    rows = closed_loop_tradeoff(paper, ("dodecahedron", "ball"), steps=30)
+    assert [(r.name, r.initial) for r in rows] == [
+        ("dodecahedron", "rest"), ("dodecahedron", "rest x3"), ("ball", "rest"), ("ball", "rest x3")]
+    for r in rows:
+        assert r.fallbacks == 0 and r.constrained_steps > 0 and r.loop == "outer"
+        assert (r.rows, r.cones) == ((0, 3) if r.name == "ball" else (6, 0))
+        assert r.rmse_combined > 0 and r.median_ms > 0
+    assert rows[2].to_dict()["rmse"] == list(rows[2].rmse)
+    with pytest.raises(InvalidParameterError, match="Or 'ball'"):
+        closed_loop_tradeoff(paper, ("balls",), steps=2)

@@ -46,6 +46,7 @@ __all__ = [
     "points_in_ball",
     "ball_state_pairs",
     "admissible_ball_states",
+    "BALL_CLAIMS",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -62,16 +63,17 @@ def _v(name: str, v: Any) -> FloatArray:
 
 
 def ball_intersample_margin(
-    model: OuterLoopModel, rho: float, a_d: Any, eta: Any, u: Any, *, samples: int = 65, rtol: float = DEFAULT_RTOL,
+    model: OuterLoopModel, rho: float, a_d: Any, eta: Any, u: Any, *, samples: int = 65, tau: Any = (),
+    rtol: float = DEFAULT_RTOL,
 ) -> float:
     r"""Lemma 1 for the ball: :math:`(\rho - \max_\tau\|a_d(t_k+\tau)\|)/\rho` on ``samples`` points of :math:`[0, h]`.
 
     :math:`a_d(t_k+\tau) = \alpha(\tau)a_d + \beta(\tau)\eta + (1-\alpha(\tau)-\beta(\tau))u`
-    (eq. a(t) coupled) is a convex combination, so it stays in any convex set
+    (eq. a(t) coupled; plus any extra times ``tau`` in :math:`[0, h]`) is a convex combination, so it stays in any convex set
     holding :math:`a_d, \eta, u`; :math:`\rho_{0|k} \le \rho(t)` on the
     interval (eq. R(k)) then gives eq. (TV cons coupled) itself.
     """
-    grid = np.linspace(0.0, model.h, int(samples))
+    grid = np.concatenate([np.linspace(0.0, model.h, int(samples)), np.asarray(tau, dtype=np.float64).ravel()])
     al, be, rest = filter_coefficients(grid, model.gamma)
     a_t = al[:, None] * _v("a_d", a_d) + be[:, None] * _v("eta", eta) + rest[:, None] * _v("u", u)
     return (rho - float(np.max(np.linalg.norm(a_t, axis=1)))) / rho + rtol
@@ -289,3 +291,108 @@ def admissible_ball_states(certificate: Any, *, scale_min: float = 1e-3, scale_m
         return k, x
 
     return state()
+
+
+# ------------------------------------------------------ the audit's claim table for the ball
+def _s_lemma1(c: Any) -> Any:
+    from hypothesis import strategies as st
+
+    from .strategies import critical_indices
+
+    @st.composite
+    def draw(d: Any) -> tuple[int, FloatArray, FloatArray, FloatArray, float]:
+        k = d(st.one_of(st.sampled_from(critical_indices(c.cert)), st.integers(0, c.rho.size - 1)), label="k")
+        pts = points_in_ball(float(c.rho[k]))
+        return k, d(pts, label="a_d"), d(pts, label="eta"), d(pts, label="u"), d(st.floats(0.0, c.model.h), label="tau")
+
+    return draw()
+
+
+def _s_next(c: Any) -> Any:
+    from hypothesis import strategies as st
+
+    from .strategies import critical_indices
+
+    @st.composite
+    def draw(d: Any) -> tuple[int, FloatArray, FloatArray, FloatArray]:
+        k = d(st.one_of(st.sampled_from(critical_indices(c.cert)), st.integers(0, c.rho.size - 2)), label="k")
+        a_d, eta = d(ball_state_pairs(float(c.rho[k])), label="a_d, eta")
+        return k, a_d, eta, d(points_in_ball(float(c.rho[k + 1])), label="target")
+
+    return draw()
+
+
+def _s_pair(c: Any) -> Any:
+    return admissible_ball_states(c.cert, scale_min=c.scale[0], scale_max=c.scale[1])
+
+
+def _s_cube(c: Any) -> Any:
+    from hypothesis import strategies as st
+
+    coordinate = st.one_of(st.sampled_from([-1.0, 1.0]), st.floats(-1.0, 1.0))  # corners half the time
+    return st.lists(coordinate, min_size=3, max_size=3).map(lambda v: c.cert.u_max * np.array(v))
+
+
+def _input_to(c: Any, a_d: FloatArray, eta: FloatArray, target: FloatArray, which: str) -> FloatArray:
+    """The input that steers a_d (or eta) exactly to ``target``, from the exact B_d."""
+    rows = ACCELERATION if which == "a_d" else FILTER
+    free = _next(c.model, a_d, eta, np.zeros(3))[rows]
+    return (target - free) / float(c.model.B_d[rows.start, 0])
+
+
+def _m_lemma1(c: Any, ex: Any) -> float:
+    k, a_d, eta, u, tau = ex
+    return ball_intersample_margin(c.model, float(c.rho[k]), a_d, eta, u, tau=[tau], rtol=c.rtol)
+
+
+def _m_lemma2(c: Any, ex: Any) -> float:
+    k, a_d, eta, target = ex
+    return ball_lemma2_margin(c.model, a_d, eta, _input_to(c, a_d, eta, target, "a_d"), float(c.rho[k + 1]), rtol=c.rtol)
+
+
+def _m_lemma3(c: Any, ex: Any) -> float:
+    k, _, eta, target = ex
+    u = _input_to(c, np.zeros(3), eta, target, "eta")
+    return ball_lemma3_margin(c.model, eta, u, float(c.rho[k + 1]), rtol=c.rtol)
+
+
+def _m_theorem2(c: Any, ex: Any) -> float:
+    k, x = ex
+    return ball_input_set_margin(x[ACCELERATION], x[FILTER], float(c.rho[k]), float(c.rho[k + 1]), c.r, rtol=c.rtol)
+
+
+def _m_lemma4(c: Any, ex: Any) -> float:
+    k, x = ex
+    return ball_lemma4_margin(x[ACCELERATION], x[FILTER], float(c.rho[k]), float(c.rho[k + 1]), c.r,
+                              c.cert.rho_star, rtol=c.rtol)
+
+
+def _m_cube(c: Any, u: FloatArray) -> float:
+    return ball_cube_margin(u, c.cert.rho_star, rtol=c.rtol)
+
+
+def _m_fallback(c: Any, ex: Any) -> float:
+    k, x = ex
+    return ball_fallback_margin(c.cert, k, x, rtol=c.rtol)
+
+
+BALL_CLAIMS: tuple[tuple[str, str, Any, Any, str, bool, int], ...] = (
+    ("lemma1", "a_d(t) stays in rho_0|k B on [t_k, t_k+1] for a_d, eta, u in rho_0|k B [Lemma 1 for the ball]",
+     _s_lemma1, _m_lemma1, "lemma1", False, 4),
+    ("lemma2", "u in B(c~, r~) puts a_d(k+1) in rho_i+1|k B [Lemma 2 for the ball]",
+     _s_next, _m_lemma2, "next", False, 8),
+    ("lemma3", "u in B(c-, r-) puts eta(k+1) in rho_i+1|k B [Lemma 3 for the ball]",
+     _s_next, _m_lemma3, "next", False, 8),
+    ("theorem2", "U'_i|k (three balls) is non-empty for a_d, eta in rho(k) B [Theorem 2 for the ball]",
+     _s_pair, _m_theorem2, "kx", False, 1),
+    ("lemma4", "U'' = rho* B lies in U'_i|k for a_d, eta in rho(k) B [Lemma 4 for the ball]",
+     _s_pair, _m_lemma4, "kx", True, 8),
+    ("cube", "the saturation cube [-u_max, u_max]^3 lies in rho* B [Theorem 3 for the ball]",
+     _s_cube, _m_cube, "u", True, 16),
+    ("fallback", "sat(K x) lies in U'_0|k (three balls) for a_d, eta in rho(k) B [Theorem 3 for the ball]",
+     _s_pair, _m_fallback, "kx", True, 8),
+)
+"""The ball's versions of the audit's set-dependent claims: ``(key, claim, strategy, margin, json kind, needs
+the saturation level, batch)``; the audit swaps them in for a certificate on the ball (the claims that do
+not involve the set -- Theorem 1, the terminal decrease, the closed loop -- are the polytopes').  There is
+no ``inscribed`` claim: the ball *is* eq. (TV cons coupled)."""

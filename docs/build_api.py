@@ -14,11 +14,11 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 MODULES = [
     "mpccert.model", "mpccert.layout", "mpccert.expressions", "mpccert.reference", "mpccert.margin",
-    "mpccert.polytope", "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.rigorous",
+    "mpccert.polytope", "mpccert.ball", "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.rigorous",
     "mpccert.mpc", "mpccert.simulate", "mpccert.study", "mpccert.scenario", "mpccert.report", "mpccert.plots",
     "mpccert.errors", "mpccert.citations",
 ]
-OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.audit", "mpccert.sweep"]
+OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.audit", "mpccert.ball_claims", "mpccert.sweep"]
 
 
 def _signature(obj: object) -> str:

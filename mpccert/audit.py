@@ -52,6 +52,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import numpy.typing as npt
 
+from .ball import is_ball
 from .certificate import Certificate
 from .constraints import input_set_bounds, lemma2_bounds, lemma3_bounds
 from .errors import InvalidParameterError, MpcCertError
@@ -774,6 +775,25 @@ CLAIMS: tuple[_Claim, ...] = (
 """The audited claims, in the order of the paper."""
 
 
+def _ball_claims() -> dict[str, _Claim]:
+    """The claims for a certificate on the ball (:data:`mpccert.ball_claims.BALL_CLAIMS`), by key.
+
+    The set-dependent claims get the ball's strategies and margins; the
+    closed-loop claim keeps its margin and draws its starting states in the
+    ball; Theorem 1 and the terminal decrease do not involve the set.
+    """
+    from dataclasses import replace
+
+    from .ball_claims import BALL_CLAIMS, mpc_states
+
+    as_json = {"lemma1": _j_lemma1, "next": _j_next, "kx": _j_kx, "u": _j_u}
+    out = {key: _Claim(key, claim, strategy, margin, as_json[kind], needs_gain=needs, batch=batch)
+           for key, claim, strategy, margin, kind, needs, batch in BALL_CLAIMS}
+    closed = next(c for c in CLAIMS if c.key == "closed_loop")
+    out["closed_loop"] = replace(closed, strategy=mpc_states)
+    return out
+
+
 def _batched(strategy: Any, size: int) -> Any:
     """``size`` > 1: lists of 1 .. size examples (one hypothesis case checks them all).
 
@@ -934,11 +954,16 @@ def audit(
         raise InvalidParameterError("the certificate has fewer than two radii rho(k): nothing to audit.")
 
     ctx = _Context(cert, rtol=float(rtol), scale=(lo, hi), mpc_steps=int(mpc_steps))
+    on_ball = is_ball(cert.polytope)
+    table = _ball_claims() if on_ball else {}
     out = []
     for spec in CLAIMS:
         if spec.key not in wanted:
             continue
+        spec = table.get(spec.key, spec)
         note = ""
+        if on_ball and spec.key == "inscribed":
+            note = "not applicable: the set is the ball ||a_d|| <= rho itself (eq. (TV cons coupled))"
         if spec.needs_gain and not ctx.has_gain:
             note = "not applicable: rho* <= 0, so there is no saturation level (repair the h/gamma condition)"
         elif spec.closed_loop and (ctx.mpc() is None or ctx.mpc().steps < 2):

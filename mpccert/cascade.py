@@ -40,7 +40,7 @@ from .certificate import Check
 from .errors import DimensionError, InvalidParameterError, MpcCertError
 from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
 from .model import filter_coefficients
-from .mpc import CONTROLLERS, MPCStep, TrackingMPC, controller_certificate
+from .mpc import ALL_CONTROLLERS, MPCStep, TrackingMPC, controller_certificate
 from .quadrotor import QuadrotorParameters, RigidBodyState, rotation_angle, yaw_rotation
 from .reference import ReferenceTrajectory, _attitude_jet_core
 from .simulate import SimulationResult, run_length
@@ -1191,8 +1191,8 @@ def simulate_cascade(
         E.g. :func:`~mpccert.scenario.paper_scenario`; supplies the reference,
         the vehicle (:meth:`Scenario.vehicle`), the thrust margin, the
         certificate and the ``[inner_loop]`` and ``[simulation]`` settings.
-    controller : {"c-mpc", "d-mpc", "baseline"}, optional
-        Default ``"c-mpc"`` (see :data:`~mpccert.mpc.CONTROLLERS`).
+    controller : {"c-mpc", "d-mpc", "baseline", "ball-mpc"}, optional
+        Default ``"c-mpc"`` (see :data:`~mpccert.mpc.ALL_CONTROLLERS`).
     x_initial : InitialCondition, optional
         Default :meth:`InitialCondition.from_scenario` (at rest at the world
         origin, level, heading :math:`\bar\psi(0)`, :math:`a_d = \eta = 0`
@@ -1223,8 +1223,8 @@ def simulate_cascade(
     >>> r.min_thrust >= 0 and r.max_thrust <= r.vehicle.T_max           # doctest: +SKIP
     True
     """
-    if controller not in CONTROLLERS:
-        raise InvalidParameterError(f"controller must be one of {sorted(CONTROLLERS)}; got {controller!r}.")
+    if controller not in ALL_CONTROLLERS:
+        raise InvalidParameterError(f"controller must be one of {sorted(ALL_CONTROLLERS)}; got {controller!r}.")
     vehicle = scenario.vehicle()
     reference = scenario.reference()
     margin = scenario.margin()

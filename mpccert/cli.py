@@ -161,11 +161,11 @@ def _parse_initial_error(text: str) -> list[float]:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
+    from .mpc import ALL_CONTROLLERS, TrackingMPC, controller_certificate
     from .simulate import initial_error_at_rest, simulate_outer_loop
 
     scenario = _scenario(args)
-    names = list(CONTROLLERS) if args.controller == "all" else [args.controller]
+    names = list(ALL_CONTROLLERS) if args.controller == "all" else [args.controller]
     if args.cascade:
         return _cmd_simulate_cascade(args, scenario, names)
     reference, margin = scenario.reference(), scenario.margin()
@@ -407,7 +407,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_polytopes)
     p = sub.add_parser("simulate", help="run the closed loop under C-MPC, D-MPC or Baseline and check its claims")
     _add_scenario_args(p)
-    p.add_argument("--controller", choices=["c-mpc", "d-mpc", "baseline", "all"], default="all")
+    p.add_argument("--controller", choices=["c-mpc", "d-mpc", "baseline", "ball-mpc", "all"], default="all",
+                   help="c-mpc: the scenario's outer_loop.polytope; ball-mpc: the exact ball ||a_d|| <= rho (default all)")
     p.add_argument("--backend", choices=["fast", "active-set", "cvxpy"], default="fast", help="MPC back end (default fast; mpccert.mpc.BACKENDS)")
     p.add_argument("--initial-error", metavar="P,V[,A,ETA]",
                    help="initial error in block order: 6 numbers (p~, v~) or 12; default: at rest at the origin")

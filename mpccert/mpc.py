@@ -61,7 +61,7 @@ from .certificate import Certificate
 from .errors import InvalidParameterError
 from .layout import ACCELERATION, FILTER, INPUT_DIM, STATE_DIM
 
-__all__ = ["MPCStep", "TrackingMPC", "CONTROLLERS", "RETRY_MAX_STEP_FRACTION", "SCREEN_TOL", "PATHS",
+__all__ = ["MPCStep", "TrackingMPC", "CONTROLLERS", "EXTRA_CONTROLLERS", "ALL_CONTROLLERS", "RETRY_MAX_STEP_FRACTION", "SCREEN_TOL", "PATHS",
            "controller_certificate", "Backend", "Controller"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -70,11 +70,19 @@ BACKENDS = ("fast", "cvxpy", "active-set")
 Controller = Literal["c-mpc", "d-mpc", "baseline"]
 
 CONTROLLERS: dict[str, str] = {
-    "c-mpc": "coupled: dodecahedron, time-varying radius (the paper's C-MPC)",
+    "c-mpc": "coupled: the scenario's outer_loop.polytope (the dodecahedron: the paper's C-MPC), time-varying radius",
     "d-mpc": "decoupled: cube, time-varying radius (the paper's D-MPC)",
     "baseline": "decoupled: cube, time-invariant radius min_t rho(t) (no auxiliary stabilising constraint)",
 }
 """The three controllers of the case study."""
+
+EXTRA_CONTROLLERS: dict[str, str] = {
+    "ball-mpc": "exact: the ball ||a_d|| <= rho(t) itself, three second-order cones per step, time-varying radius",
+}
+"""Controllers beyond the paper's: the exact ball (:mod:`mpccert.ball`), the limit of the polytope family."""
+
+ALL_CONTROLLERS: dict[str, str] = {**CONTROLLERS, **EXTRA_CONTROLLERS}
+"""Every controller ``mpccert simulate`` runs (``--controller all``): the paper's three, then the ball."""
 
 _OPTIMAL = "optimal"
 
@@ -167,9 +175,12 @@ class MPCStep:
 
 
 def controller_certificate(scenario: Any, controller: str, **overrides: Any) -> Certificate:
-    """The certificate of one of the paper's three controllers for a scenario.
+    """The certificate of one of the controllers (:data:`ALL_CONTROLLERS`) for a scenario.
 
-    ``"c-mpc"`` uses the dodecahedron, ``"d-mpc"`` the cube, both with the
+    ``"c-mpc"`` uses the scenario's ``outer_loop.polytope`` (the paper's
+    dodecahedron in the paper scenario; the set ``certify`` certifies, so
+    the two subcommands agree), ``"d-mpc"`` the cube, ``"ball-mpc"`` the
+    exact ball (:func:`mpccert.ball.ball`), all with the
     time-varying :math:`\\rho(k)`; ``"baseline"`` uses the cube with the
     constant radius :math:`\\min_t\\rho(t)` (see
     :meth:`~mpccert.margin.ThrustMargin.to_time_invariant`).  The paper's
@@ -177,15 +188,16 @@ def controller_certificate(scenario: Any, controller: str, **overrides: Any) -> 
     stabilising constraint that the paper does not give; ours is the
     time-invariant decoupled variant without it.
     """
+    from .ball import ball
     from .certificate import certify
-    from .polytope import cube, dodecahedron
+    from .polytope import cube
 
-    if controller not in CONTROLLERS:
-        raise InvalidParameterError(f"controller must be one of {sorted(CONTROLLERS)}; got {controller!r}.")
+    if controller not in ALL_CONTROLLERS:
+        raise InvalidParameterError(f"controller must be one of {sorted(ALL_CONTROLLERS)}; got {controller!r}.")
     margin = scenario.margin()
     if controller == "baseline":
         margin = margin.to_time_invariant()
-    poly = dodecahedron() if controller == "c-mpc" else cube()
+    poly = {"c-mpc": scenario.polytope, "ball-mpc": ball}.get(controller, cube)()
     settings = {**scenario.values["certificate"], **overrides}
     o = scenario.values["outer_loop"]
     return certify(

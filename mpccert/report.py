@@ -83,6 +83,31 @@ def _fmt(x: float) -> str:
     return "undefined" if not math.isfinite(x) else f"{x:.6g}"
 
 
+def _set_sentence(cert: Any) -> str:
+    """The sentence of the polytope section: facets and rows (or the ball's cones), the cube and u_max."""
+    from .ball import is_ball
+
+    U = cert.polytope
+    shape = ("the exact ball ‖a_d‖ ≤ ρ: no facets, three second-order cones per prediction step"
+             if is_ball(U) else f"{U.facets} facets, {U.rows_per_set} two-sided rows per set")
+    return (f"{U.name}: {shape}; largest inscribed axis-aligned cube of half-width {cert.cube_halfwidth:.4f} at "
+            f"unit circumradius, so u_max = ρ* × {cert.cube_halfwidth:.4f} = {cert.u_max:.4g} m/s².")
+
+
+def _limit_table(cert: Any) -> Any:
+    """The scenario's set, the cube, the dodecahedron and the ball as the limit row (u_max from the certificate's ρ*)."""
+    from .study import polytope_tradeoff
+
+    names = list(dict.fromkeys([cert.polytope.name, "cube", "dodecahedron", "ball"]))
+    sets = [cert.polytope if n == cert.polytope.name else n for n in names]
+    rows = polytope_tradeoff(sets, rho_star=cert.rho_star) if cert.rho_star > 0 else polytope_tradeoff(sets)
+    return _Table(
+        ("set", "rows / step", "cones / step", "volume fraction", "inradius", "cube half-width", "u_max [m/s²]"),
+        tuple((r.name, str(r.rows), str(r.cones), f"{r.volume_fraction:.4f}", f"{r.inradius:.4f}",
+               f"{r.cube_halfwidth:.4f}", "n/a" if r.u_max is None else f"{r.u_max:.4f}") for r in rows),
+    )
+
+
 def _plot_hgamma(cert: Any, path: Path) -> None:
     hg = cert.hgamma
     h = cert.model.h
@@ -211,20 +236,21 @@ def build_blocks(
         _Figure("hgamma.png", "ρ(k+1)/ρ(k) over the run and the horizon, against the bound; the worst k is marked."),
         _Figure("rho.png", "ρ(t), its minima ρ(k) over each closed sampling interval, and ρ* of Lemma 4."),
         _Heading("The constraint polytope"),
-        _Para(f"{cert.polytope.name}: {cert.polytope.facets} facets, {cert.polytope.rows_per_set} two-sided rows per set; "
-              f"largest inscribed axis-aligned cube of half-width {cert.cube_halfwidth:.4f} at unit circumradius, "
-              f"so u_max = ρ* × {cert.cube_halfwidth:.4f} = {cert.u_max:.4g} m/s²."),
+        _Para(_set_sentence(cert)),
         _Figure("polytope.png", "The polytope in its circumscribed sphere with the saturation cube of Theorem 3."),
+        _Para("The scenario's set against the paper's and its limit, the exact ball ‖a_d‖ ≤ ρ (eq. (TV cons "
+              "coupled) itself; its certificate is the dodecahedron's, docs/polytopes.md):"),
+        _limit_table(cert),
     ]
     if simulate and cert.rho_star > 0:
         tick("simulation")
-        from .mpc import CONTROLLERS, TrackingMPC, controller_certificate
+        from .mpc import ALL_CONTROLLERS, TrackingMPC, controller_certificate
         from .plots import plot_outer_loop
         from .simulate import initial_error_at_rest, simulate_outer_loop
 
         x0 = initial_error_at_rest(scenario.reference())
         results = []
-        for name in CONTROLLERS:
+        for name in ALL_CONTROLLERS:  # the paper's three, then the exact ball
             mpc = TrackingMPC(controller_certificate(scenario, name))
             results.append(simulate_outer_loop(mpc, scenario.reference(), margin, x0, controller=name))
         figures += plot_outer_loop(results, out_dir)

@@ -68,7 +68,7 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "Q": _Key("weight12", _REQUIRED, "stage state weight: 12 diagonal entries or a 12x12 matrix"),
         "Q_layout": _Key("string", _REQUIRED, "layout Q is written in: 'per-axis' or 'block'"),
         "R": _Key("weight3", _REQUIRED, "stage input weight: 3 diagonal entries or a 3x3 matrix"),
-        "polytope": _Key("string", _REQUIRED, "the set U: 'dodecahedron' (C-MPC), 'cube' (D-MPC), 'octahedron', 'icosahedron', 'sphere-fibonacci-<n>', 'geodesic-<f>'"),
+        "polytope": _Key("string", _REQUIRED, "the set U: 'dodecahedron' (C-MPC), 'cube' (D-MPC), 'octahedron', 'icosahedron', 'sphere-fibonacci-<n>', 'geodesic-<f>', or 'ball' (the exact ||a_d|| <= rho)"),
     },
     "inner_loop": {
         "K_omega_factor": _Key("number", 30.0, "K_omega = K_omega_factor * J (eq. tau)"),
@@ -377,10 +377,10 @@ class Scenario:
         )
 
     def polytope(self) -> Any:
-        """The polytope named by ``outer_loop.polytope``."""
-        from .polytope import polytope_by_name
+        """The set named by ``outer_loop.polytope``: a polytope, or the ball for ``"ball"``."""
+        from .ball import constraint_set_by_name
 
-        return self._once("polytope", lambda: polytope_by_name(self.values["outer_loop"]["polytope"]), "outer_loop.polytope")
+        return self._once("polytope", lambda: constraint_set_by_name(self.values["outer_loop"]["polytope"]), "outer_loop.polytope")
 
     def certify(self, *, rigorous: bool = False, **overrides: Any) -> Any:
         """:func:`~mpccert.certificate.certify` with the scenario's settings.

@@ -280,7 +280,7 @@ def _figure(figsize: tuple[float, float]) -> Any:
 
 
 def plot_polytope(
-    polytope: Polytope,
+    polytope: Polytope | Ball,
     path: str | Path,
     *,
     title: str | None = None,
@@ -294,8 +294,8 @@ def plot_polytope(
 
     Parameters
     ----------
-    polytope : Polytope
-        Drawn at its own scale (the generators have circumradius 1, so the
+    polytope : Polytope or Ball
+        The ball is drawn as the shaded sphere.  Drawn at its own scale (the generators have circumradius 1, so the
         sphere is the unit sphere).
     path : str or Path
         The PNG file written (its directory must exist).
@@ -315,8 +315,12 @@ def plot_polytope(
     t, p = np.meshgrid(np.linspace(0.0, np.pi, 13), np.linspace(0.0, 2.0 * np.pi, 25))
     R = polytope.circumradius
     ax.plot_wireframe(R * np.sin(t) * np.cos(p), R * np.sin(t) * np.sin(p), R * np.cos(t), color="0.75", linewidth=0.4)
-    faces = Poly3DCollection(_facet_polygons(polytope), facecolor="tab:blue", edgecolor="navy", linewidth=0.6, alpha=0.25)
-    ax.add_collection3d(faces)
+    if is_ball(polytope):  # the set is the sphere itself: shade it
+        ax.plot_surface(R * np.sin(t) * np.cos(p), R * np.sin(t) * np.sin(p), R * np.cos(t), color="tab:blue", alpha=0.15)
+    else:
+        faces = Poly3DCollection(_facet_polygons(polytope), facecolor="tab:blue", edgecolor="navy", linewidth=0.6,
+                                 alpha=0.25)
+        ax.add_collection3d(faces)
     c = polytope.cube_halfwidth
     corners = c * np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
     for a in range(8):
@@ -330,7 +334,8 @@ def plot_polytope(
     ax.set_xlabel("$u_1$")
     ax.set_ylabel("$u_2$")
     ax.set_zlabel("$u_3$")
-    ax.set_title(title or f"{polytope.name}: {polytope.facets} facets, cube half-width {c:.4f}", fontsize=9)
+    facets = "no facets (3 cones per step)" if is_ball(polytope) else f"{polytope.facets} facets"
+    ax.set_title(title or f"{polytope.name}: {facets}, cube half-width {c:.4f}", fontsize=9)
     path = Path(path)
     fig.savefig(path, dpi=dpi)
     return path
@@ -405,7 +410,7 @@ def write_plots(
 ) -> tuple[Path, ...]:
     """Write ``<name>.png`` for each polytope and ``tradeoff.png`` into ``directory`` (created if needed).
 
-    The ball gets no picture of its own (it is the wireframe sphere of the others).
+    The ball is drawn as the shaded sphere with its cube.
 
     Returns
     -------
@@ -414,7 +419,7 @@ def write_plots(
     """
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    files = [plot_polytope(P, d / f"{P.name}.png", dpi=dpi) for P in polytopes if not is_ball(P)]
+    files = [plot_polytope(P, d / f"{P.name}.png", dpi=dpi) for P in polytopes]
     files.append(plot_tradeoff(table, d / "tradeoff.png", dpi=dpi))
     return tuple(files)
 

@@ -546,3 +546,92 @@ def test_closed_loop_study_smoke(paper):
     assert rows[2].to_dict()["rmse"] == list(rows[2].rmse)
     with pytest.raises(InvalidParameterError, match="Or 'ball'"):
         closed_loop_tradeoff(paper, ("balls",), steps=2)
+
+
+# -------------------------------------------------------- the subcommands on a scenario with the ball
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+def _scenario_file(tmp_path, polytope):
+    text = (ROOT / "examples" / "paper.toml").read_text()
+    assert 'polytope = "dodecahedron"' in text
+    f = tmp_path / f"{polytope}.toml"
+    f.write_text(text.replace('polytope = "dodecahedron"', f'polytope = "{polytope}"'))
+    return f
+
+
+def _run(capsys, *argv):
+    from mpccert.cli import main
+
+    code = main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_scenario_with_the_ball_is_certified_and_simulated(capsys, tmp_path):
+    """polytope = "ball" is honoured by certify (the ball's certificate) and by simulate (c-mpc runs the ball)."""
+    import json
+
+    f = _scenario_file(tmp_path, "ball")
+    code, out, _ = _run(capsys, "certify", str(f), "--json")
+    assert code == 0 and json.loads(out)["polytope"] == "ball"
+    from mpccert.scenario import load_scenario
+    from mpccert.mpc import controller_certificate
+
+    s = load_scenario(f)
+    assert is_ball(s.polytope()) and is_ball(controller_certificate(s, "c-mpc").polytope)
+    assert is_ball(controller_certificate(s, "ball-mpc").polytope)
+    assert controller_certificate(s, "d-mpc").polytope.name == "cube"
+
+
+@pytest.mark.parametrize("command", [("certify",), ("simulate", "--controller", "c-mpc"), ("audit",), ("report",)])
+def test_an_unknown_set_is_rejected_by_every_subcommand_alike(capsys, tmp_path, command):
+    f = _scenario_file(tmp_path, "balls")
+    code, out, err = _run(capsys, command[0], str(f), *command[1:])
+    assert code != 0
+    assert "outer_loop.polytope" in err + out and "'ball'" in err + out
+
+
+@pytest.mark.slow
+def test_simulate_runs_the_ball_mpc(capsys):
+    """`mpccert simulate --controller ball-mpc`: the fourth controller, every closed-loop check holds, and it
+    tracks better than the dodecahedron's 2.034 m on the paper run."""
+    import json
+
+    code, out, _ = _run(capsys, "simulate", "--scenario", "paper", "--controller", "ball-mpc", "--json")
+    assert code == 0
+    (row,) = json.loads(out)
+    assert row["controller"] == "ball-mpc" and row["fallbacks"] == 0
+    assert all(c["holds"] for c in row["checks"])
+    assert row["rmse_combined"] < 2.03
+
+
+def test_ball_mpc_is_the_fourth_controller(paper):
+    """ALL_CONTROLLERS = the paper's three, then ball-mpc; a 40-step run keeps a_d(t) in the ball."""
+    from mpccert.mpc import ALL_CONTROLLERS, CONTROLLERS, TrackingMPC, controller_certificate
+    from mpccert.simulate import initial_error_at_rest, simulate_outer_loop
+
+    assert list(ALL_CONTROLLERS) == [*CONTROLLERS, "ball-mpc"]
+    cert = controller_certificate(paper, "ball-mpc")
+    run = simulate_outer_loop(TrackingMPC(cert), paper.reference(), paper.margin(),
+                              initial_error_at_rest(paper.reference()), controller="ball-mpc", steps=40)
+    assert run.fallbacks == 0 and run.min_polytope_margin >= -1e-6 and run.min_ball_margin >= -1e-6
+    # the set is the ball: rho(t) - ||a_d(t)|| >= rho_0|k - ||a_d(t)|| because rho(t) >= rho_0|k (eq. R(k))
+    assert run.min_ball_margin >= run.min_polytope_margin - 1e-12
+    with pytest.raises(InvalidParameterError, match="ball-mpc"):
+        controller_certificate(paper, "ball")
+
+
+def test_audit_covers_the_ball(ball_certificate):
+    """`audit` on a ball certificate runs the ball's claims (no counterexample) and marks 'inscribed' n/a."""
+    from mpccert.audit import audit
+
+    keys = ["lemma1", "lemma2", "lemma3", "theorem2", "lemma4", "inscribed", "cube", "fallback"]
+    res = {r.key: r for r in audit(ball_certificate, examples=3, claims=keys)}
+    assert set(res) == set(keys)
+    for key in keys:
+        r = res[key]
+        if key == "inscribed":
+            assert r.examples == 0 and "the ball" in r.note
+        else:
+            assert r.examples > 0 and r.counterexamples == 0 and "ball" in r.claim, key

@@ -19,7 +19,7 @@ import sys
 
 import mpccert
 from mpccert.ball import constraint_set_by_name
-from mpccert.study import closed_loop_tradeoff, polytope_tradeoff, write_plots
+from mpccert.study import DEFAULT_STUDY_SETS, closed_loop_tradeoff, polytope_tradeoff, write_plots
 
 CANDIDATES = ("cube", "octahedron", "dodecahedron", "icosahedron", "sphere-fibonacci-32", "geodesic-2",
               "geodesic-4", "ball")
@@ -38,7 +38,8 @@ def main(out_dir: str | None = None, *, cascade: bool = False) -> list[tuple[str
     loops = [False, True] if cascade else [False]
     results: list[tuple[str, float, float]] = []
     for in_cascade in loops:
-        rows = closed_loop_tradeoff(scenario, CANDIDATES, cascade=in_cascade)
+        # the cascade (about 30 s of compute per run) with the study's five sets, the outer loop with all
+        rows = closed_loop_tradeoff(scenario, DEFAULT_STUDY_SETS if in_cascade else CANDIDATES, cascade=in_cascade)
         print(f"{'set':<22}{'start':<10}{'loop':<8}{'comb. RMSE':>11}{'vs dodec.':>10}{'median ms':>10}"
               f"{'constr. ms':>11}{'constr.':>8}{'fallb.':>7}{'checks':>7}")
         dodec = {r.initial: r.rmse_combined for r in rows if r.name == "dodecahedron"}

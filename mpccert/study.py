@@ -585,7 +585,8 @@ def closed_loop_tradeoff(
             else:
                 run = simulate_outer_loop(mpc, reference, margin, x0, controller=name, steps=steps)
                 loop = "outer"
-            solve_ms = np.asarray(run.solve_s, dtype=np.float64) * 1e3
+            outer = getattr(run, "outer", run)  # a CascadeResult keeps the outer-loop samples in .outer
+            solve_ms = np.asarray(outer.solve_s, dtype=np.float64) * 1e3
             # the steps the screen did not solve (a constraint active, or the screen off): the solver's own work
             ipm = np.asarray([p != "screen" for p in paths[-solve_ms.size:]], dtype=bool)
             if ipm.size != solve_ms.size:  # pragma: no cover - one path per step
@@ -598,12 +599,29 @@ def closed_loop_tradeoff(
                 rmse=rmse, rmse_combined=float(run.rmse_combined),
                 median_ms=float(np.median(solve_ms)), mean_ms=float(np.mean(solve_ms)), max_ms=float(np.max(solve_ms)),
                 constrained_median_ms=float(np.median(solve_ms[ipm])) if np.any(ipm) else math.nan,
-                constrained_steps=int(np.sum(ipm)), fallbacks=int(np.sum(run.fallback)),
+                constrained_steps=int(np.sum(ipm)), fallbacks=int(np.sum(outer.fallback)),
                 checks_hold=all(c.holds for c in run.checks()),
             ))
     return tuple(out)
 
 
 def _cascade_run(scenario: Any, mpc: Any, x0: FloatArray, name: str, steps: int | None) -> Any:
-    """The cascade of ``scenario`` under ``mpc`` from the outer-loop error ``x0`` (see :func:`closed_loop_tradeoff`)."""
-    raise InvalidParameterError("the cascade study needs the cascade engine with a given MPC (not wired yet).")
+    """The cascade of ``scenario`` under ``mpc`` from the outer-loop error ``x0`` (see :func:`closed_loop_tradeoff`).
+
+    The vehicle starts at :math:`p = \\bar p(0) - \\tilde p`, :math:`v = \\bar v(0) - \\tilde v`, with the
+    attitude, body rate and inner-loop gains of the scenario (``[simulation]``, ``[inner_loop]``).
+    """
+    from dataclasses import replace
+
+    from .cascade import AttitudeGains, InitialCondition, run_cascade
+
+    reference, vehicle = scenario.reference(), scenario.vehicle()
+    inner, sim = scenario.values["inner_loop"], scenario.values["simulation"]
+    start = InitialCondition.from_scenario(scenario)
+    body = replace(start.body, p=np.asarray(reference.position(0.0)[0]) - x0[:3],
+                   v=np.asarray(reference.velocity(0.0)[0]) - x0[3:6])
+    gains = AttitudeGains.proportional(vehicle.J, omega_factor=inner["K_omega_factor"],
+                                       attitude_factor=inner["K_R_factor"], k=inner["k"])
+    run = run_cascade(mpc, reference, scenario.margin(), vehicle, InitialCondition(body),
+                      gains=gains, steps=steps, substeps=sim["substeps"], controller=name)
+    return run

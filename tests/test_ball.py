@@ -529,14 +529,14 @@ def test_tradeoff_table_ends_with_the_ball_as_limit_row(paper):
 
 
 def test_closed_loop_study_smoke(paper):
-    """A 30-step smoke run of the study: every row has its set's cost figures (the convergence check of a
-    30-step run cannot hold, so checks_hold is not asserted here; the slow example runs the whole scenario)."""
+    """A 6-step smoke run of the study: every row has its set's cost figures (the convergence check of a
+    6-step run cannot hold, so checks_hold is not asserted here; the slow example runs the whole scenario)."""
     from mpccert.study import closed_loop_tradeoff, study_initial_errors
 
     errors = study_initial_errors(paper.reference())
     assert set(errors) == {"rest", "rest x3"}
     np.testing.assert_allclose(errors["rest x3"][:6], 3 * errors["rest"][:6])
-    rows = closed_loop_tradeoff(paper, ("dodecahedron", "ball"), steps=30)
+    rows = closed_loop_tradeoff(paper, ("dodecahedron", "ball"), steps=6)
     assert [(r.name, r.initial) for r in rows] == [
         ("dodecahedron", "rest"), ("dodecahedron", "rest x3"), ("ball", "rest"), ("ball", "rest x3")]
     for r in rows:
@@ -626,7 +626,7 @@ def test_audit_covers_the_ball(ball_certificate):
     """`audit` on a ball certificate runs the ball's claims (no counterexample) and marks 'inscribed' n/a."""
     from mpccert.audit import audit
 
-    keys = ["lemma1", "lemma2", "lemma3", "theorem2", "lemma4", "inscribed", "cube", "fallback"]
+    keys = ["lemma2", "theorem2", "lemma4", "inscribed", "fallback"]  # the slow audit test runs them all
     res = {r.key: r for r in audit(ball_certificate, examples=3, claims=keys)}
     assert set(res) == set(keys)
     for key in keys:
@@ -635,3 +635,13 @@ def test_audit_covers_the_ball(ball_certificate):
             assert r.examples == 0 and "the ball" in r.note
         else:
             assert r.examples > 0 and r.counterexamples == 0 and "ball" in r.claim, key
+
+
+@pytest.mark.slow
+def test_full_audit_of_the_ball_finds_no_counterexample(ball_certificate):
+    """Every claim of the audit on the ball certificate, 50 examples each (about a minute)."""
+    from mpccert.audit import audit
+
+    res = audit(ball_certificate, examples=50)
+    assert all(r.counterexamples == 0 for r in res), [(r.key, r.counterexamples) for r in res]
+    assert {r.key for r in res if r.examples == 0} == {"inscribed"}

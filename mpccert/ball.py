@@ -420,8 +420,9 @@ def origin_bound(h_over_gamma: float) -> float:
     is the triangle inequality; necessity: :math:`a_d = \eta = \rho_{i|k}e`
     gives :math:`\|\alpha a_d + \beta\eta\| = (\alpha+\beta)\rho_{i|k}`.
     """
-    alpha, beta, _, _ = coefficients(h_over_gamma)
-    return alpha + beta
+    from .model import hgamma_bound
+
+    return float(hgamma_bound(h_over_gamma))  # the one home of e^{-h/gamma}(1 + h/gamma)
 
 
 def emptiness_bound(h_over_gamma: float) -> float:

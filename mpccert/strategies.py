@@ -57,7 +57,7 @@ from .certificate import Certificate, certify
 from .constraints import input_set_bounds
 from .errors import InvalidParameterError
 from .margin import ThrustMargin
-from .model import OuterLoopModel
+from .model import OuterLoopModel, hgamma_bound
 from .polytope import Polytope, cube, dodecahedron, icosahedron, octahedron, sphere_polytope
 
 __all__ = [
@@ -144,7 +144,7 @@ def _hgamma_bound(h_over_gamma: float) -> float:
     r = float(h_over_gamma)
     if not (math.isfinite(r) and r > 0):
         raise InvalidParameterError(f"h_over_gamma must be a positive number; got {h_over_gamma!r}.")
-    return math.exp(-r) * (1.0 + r)
+    return hgamma_bound(r)
 
 
 @st.composite
@@ -658,14 +658,12 @@ def certificates(
 def scenario_certificates(
     scenario: Any, controllers: Sequence[str] = ("c-mpc", "d-mpc", "baseline")
 ) -> st.SearchStrategy[Certificate]:
-    """The certificates of a scenario's controllers (:func:`~mpccert.mpc.controller_certificate`).
+    """The certificates of a scenario's controllers (:meth:`~mpccert.scenario.Scenario.controller_certificate`).
 
     They are computed once, when the strategy is built; the strategy picks
     one.  ``"c-mpc"`` (the dodecahedron) shrinks first.
     """
-    from .mpc import controller_certificate
-
-    certs = [controller_certificate(scenario, name) for name in controllers]
+    certs = [scenario.controller_certificate(name) for name in controllers]
     if not certs:
         raise InvalidParameterError("controllers must name at least one controller.")
     return st.sampled_from(certs)

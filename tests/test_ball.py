@@ -576,7 +576,7 @@ def test_scenario_with_the_ball_is_certified_and_simulated(capsys, tmp_path):
     code, out, _ = _run(capsys, "certify", str(f), "--json")
     assert code == 0 and json.loads(out)["polytope"] == "ball"
     from mpccert.scenario import load_scenario
-    from mpccert.mpc import controller_certificate
+    from mpccert.scenario import controller_certificate
 
     s = load_scenario(f)
     assert is_ball(s.polytope()) and is_ball(controller_certificate(s, "c-mpc").polytope)
@@ -608,7 +608,8 @@ def test_simulate_runs_the_ball_mpc(capsys):
 
 def test_ball_mpc_is_the_fourth_controller(paper):
     """ALL_CONTROLLERS = the paper's three, then ball-mpc; a 40-step run keeps a_d(t) in the ball."""
-    from mpccert.mpc import ALL_CONTROLLERS, CONTROLLERS, TrackingMPC, controller_certificate
+    from mpccert.mpc import ALL_CONTROLLERS, CONTROLLERS, TrackingMPC
+    from mpccert.scenario import controller_certificate
     from mpccert.simulate import initial_error_at_rest, simulate_outer_loop
 
     assert list(ALL_CONTROLLERS) == [*CONTROLLERS, "ball-mpc"]

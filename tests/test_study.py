@@ -112,7 +112,7 @@ def test_u_max_agrees_with_a_full_certificate_for_the_icosahedron(paper):
     assert cert.cube_halfwidth == pytest.approx(row.cube_halfwidth, rel=1e-15)
     assert cert.u_max == pytest.approx(row.u_max, rel=1e-13)
     assert cert.rho_star == pytest.approx(scenario_rho_star(paper).rho_star, rel=1e-15)
-    assert cert.holds, [c.name for c in cert.failed]
+    assert cert.holds, [c.key for c in cert.failed]
     assert all(c.holds for c in cert.verify())
 
 
@@ -170,7 +170,7 @@ def test_cli_json_keys_without_and_with_scenario(capsys, paper_rho_star):
 def test_cli_table_text(capsys):
     code, out, err = run(capsys, "polytopes", "--scenario", "paper")
     assert code == 0 and err == ""
-    for word in ["name", "facets", "rows", "inradius", "vol. frac.", "cube half-w.", "u_max", "rho*",
+    for word in ["name", "facets", "rows", "inradius", "vol. frac.", "cube half-w.", "u_max", "ρ*",
                  "dodecahedron", "geodesic-4", "sphere-fibonacci-362"]:
         assert word in out
     code, out, _ = run(capsys, "polytopes")

@@ -613,15 +613,11 @@ def _cascade_run(scenario: Any, mpc: Any, x0: FloatArray, name: str, steps: int 
     """
     from dataclasses import replace
 
-    from .cascade import AttitudeGains, InitialCondition, run_cascade
+    from .cascade import InitialCondition, run_cascade
 
-    reference, vehicle = scenario.reference(), scenario.vehicle()
-    inner, sim = scenario.values["inner_loop"], scenario.values["simulation"]
+    reference = scenario.reference()
     start = InitialCondition.from_scenario(scenario)
     body = replace(start.body, p=np.asarray(reference.position(0.0)[0]) - x0[:3],
                    v=np.asarray(reference.velocity(0.0)[0]) - x0[3:6])
-    gains = AttitudeGains.proportional(vehicle.J, omega_factor=inner["K_omega_factor"],
-                                       attitude_factor=inner["K_R_factor"], k=inner["k"])
-    run = run_cascade(mpc, reference, scenario.margin(), vehicle, InitialCondition(body),
-                      gains=gains, steps=steps, substeps=sim["substeps"], controller=name)
-    return run
+    return run_cascade(mpc, reference, scenario.margin(), scenario.vehicle(), InitialCondition(body),
+                       gains=scenario.attitude_gains(), steps=steps, substeps=scenario.rk4_substeps(), controller=name)

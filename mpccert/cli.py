@@ -249,9 +249,11 @@ def _cmd_simulate_cascade(args: argparse.Namespace, scenario: Scenario, names: l
             pr = ref.get("rmse")
             print(
                 f"{sm['controller']:<10} {', '.join(f'{v:.3f}' for v in sm['rmse']):>22} {sm['rmse_combined']:>6.3f} "
-                f"{', '.join(f'{v:.2f}' for v in pr) if pr else '':>20} {ref.get('rmse_combined', float('nan')):>6.2f} "
+                f"{', '.join(f'{v:.2f}' for v in pr) if pr else '—':>20} "
+                f"{format(ref['rmse_combined'], '.2f') if 'rmse_combined' in ref else '—':>6} "
                 f"{sm['min_thrust']:>6.2f} {sm['max_thrust']:>6.2f} {sm['max_attitude_error_final']:>9.2e} "
-                f"{sm['fallbacks']:>6d} {sm['median_solve_ms']:>7.2f} {ref.get('avg_time_ms', float('nan')):>8.2f} "
+                f"{sm['fallbacks']:>6d} {sm['median_solve_ms']:>7.2f} "
+                f"{format(ref['avg_time_ms'], '.2f') if 'avg_time_ms' in ref else '—':>8} "
                 f"{sm['wall_s']:>6.2f}"
             )
         print("RMSE [m]; T = thrust [m/s²]; att. err.: largest attitude-error angle over the last second [rad]; "

@@ -167,10 +167,10 @@ def _parse_initial_error(text: str) -> list[float]:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from .mpc import CONTROLLERS
+    from .mpc import ALL_CONTROLLERS
 
     scenario = _scenario(args)
-    names = list(CONTROLLERS) if args.controller == "all" else [args.controller]
+    names = list(ALL_CONTROLLERS) if args.controller == "all" else [args.controller]
     if args.cascade:
         return _cmd_simulate_cascade(args, scenario, names)
     x0 = np.array(_parse_initial_error(args.initial_error)) if args.initial_error else None
@@ -252,9 +252,11 @@ def _cmd_simulate_cascade(args: argparse.Namespace, scenario: Scenario, names: l
             pr = ref.get("rmse")
             print(
                 f"{sm['controller']:<10} {', '.join(f'{v:.3f}' for v in sm['rmse']):>22} {sm['rmse_combined']:>6.3f} "
-                f"{', '.join(f'{v:.2f}' for v in pr) if pr else '':>20} {ref.get('rmse_combined', float('nan')):>6.2f} "
+                f"{', '.join(f'{v:.2f}' for v in pr) if pr else '—':>20} "
+                f"{format(ref['rmse_combined'], '.2f') if 'rmse_combined' in ref else '—':>6} "
                 f"{sm['min_thrust']:>6.2f} {sm['max_thrust']:>6.2f} {sm['max_attitude_error_final']:>9.2e} "
-                f"{sm['fallbacks']:>6d} {sm['median_solve_ms']:>7.2f} {ref.get('avg_time_ms', float('nan')):>8.2f} "
+                f"{sm['fallbacks']:>6d} {sm['median_solve_ms']:>7.2f} "
+                f"{format(ref['avg_time_ms'], '.2f') if 'avg_time_ms' in ref else '—':>8} "
                 f"{sm['wall_s']:>6.2f}"
             )
         print("RMSE [m]; T = thrust [m/s²]; att. err.: largest attitude-error angle over the last second [rad]; "
@@ -417,7 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_polytopes)
     p = sub.add_parser("simulate", help="run the closed loop under C-MPC, D-MPC or Baseline and check its claims")
     _add_scenario_args(p)
-    p.add_argument("--controller", choices=["c-mpc", "d-mpc", "baseline", "all"], default="all")
+    p.add_argument("--controller", choices=["c-mpc", "d-mpc", "baseline", "ball-mpc", "all"], default="all",
+                   help="c-mpc: the scenario's outer_loop.polytope; ball-mpc: the exact ball ||a_d|| <= rho (default all)")
     p.add_argument("--backend", choices=["fast", "active-set", "cvxpy"], default="fast", help="MPC back end (default fast; mpccert.mpc.BACKENDS)")
     p.add_argument("--initial-error", metavar="P,V[,A,ETA]",
                    help="initial error in block order: 6 numbers (p~, v~) or 12; default: at rest at the origin")

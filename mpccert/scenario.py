@@ -39,8 +39,9 @@ from .errors import ExpressionError, InvalidParameterError, MpcCertError, Scenar
 from .expressions import expression_size
 from .margin import ThrustMargin
 from .model import OuterLoopModel
-from .mpc import CONTROLLERS, Backend, TrackingMPC
-from .polytope import Polytope, cube, dodecahedron, polytope_by_name
+from .ball import Ball, ball, constraint_set_by_name
+from .mpc import ALL_CONTROLLERS, Backend, TrackingMPC
+from .polytope import Polytope, cube
 from .quadrotor import QuadrotorParameters, RigidBodyState, yaw_rotation
 from .reference import FlatReference
 from .simulate import SimulationResult, simulate_outer_loop
@@ -101,7 +102,7 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "Q": _Key("weight12", _REQUIRED, "stage state weight: 12 diagonal entries or a 12x12 matrix"),
         "Q_layout": _Key("string", _REQUIRED, "layout Q is written in: 'per-axis' or 'block'"),
         "R": _Key("weight3", _REQUIRED, "stage input weight: 3 diagonal entries or a 3x3 matrix"),
-        "polytope": _Key("string", _REQUIRED, "the set U: 'dodecahedron' (C-MPC), 'cube' (D-MPC), 'octahedron', 'icosahedron', 'sphere-fibonacci-<n>', 'geodesic-<f>'"),
+        "polytope": _Key("string", _REQUIRED, "the set U: 'dodecahedron' (C-MPC), 'cube' (D-MPC), 'octahedron', 'icosahedron', 'sphere-fibonacci-<n>', 'geodesic-<f>', or 'ball' (the exact ||a_d|| <= rho)"),
     },
     "inner_loop": {
         "K_omega_factor": _Key("number", 30.0, "K_omega = K_omega_factor * J (eq. tau)"),
@@ -394,9 +395,9 @@ class Scenario:
             "thrust margin",
         )
 
-    def polytope(self) -> Polytope:
-        """The polytope named by ``outer_loop.polytope``."""
-        return self._once("polytope", lambda: polytope_by_name(self.values["outer_loop"]["polytope"]), "outer_loop.polytope")
+    def polytope(self) -> Polytope | Ball:
+        """The set named by ``outer_loop.polytope``: a polytope, or the ball for ``"ball"``."""
+        return self._once("polytope", lambda: constraint_set_by_name(self.values["outer_loop"]["polytope"]), "outer_loop.polytope")
 
     @property
     def h(self) -> float:
@@ -505,27 +506,29 @@ class Scenario:
         )
 
     def controller_certificate(self, controller: str, **overrides: Any) -> Certificate:
-        """The certificate of one of the paper's three controllers (:data:`~mpccert.mpc.CONTROLLERS`).
+        """The certificate of one of the controllers (:data:`~mpccert.mpc.ALL_CONTROLLERS`).
 
-        ``"c-mpc"`` uses the dodecahedron, ``"d-mpc"`` the cube, both with
-        the time-varying :math:`\\rho(k)`; ``"baseline"`` uses the cube with
+        ``"c-mpc"`` uses the scenario's ``outer_loop.polytope`` (the
+        dodecahedron in the paper scenario: the set :meth:`certify`
+        certifies, so ``certify`` and ``simulate`` agree), ``"d-mpc"`` the
+        cube, ``"ball-mpc"`` the exact ball (:func:`mpccert.ball.ball`), all
+        with the time-varying :math:`\\rho(k)`; ``"baseline"`` uses the cube with
         the constant radius :math:`\\min_t\\rho(t)` (see
-        :meth:`~mpccert.margin.ThrustMargin.to_time_invariant`).  The
-        scenario's ``outer_loop.polytope`` is not used.  The paper's
+        :meth:`~mpccert.margin.ThrustMargin.to_time_invariant`).  The paper's
         Baseline (from its reference [Alexpaper]) also has an auxiliary
         stabilising constraint that the paper does not give; ours is the
         time-invariant decoupled variant without it.  ``overrides`` as in
         :meth:`certify`.
         """
-        if controller not in CONTROLLERS:
-            raise InvalidParameterError(f"controller must be one of {sorted(CONTROLLERS)}; got {controller!r}.")
+        if controller not in ALL_CONTROLLERS:
+            raise InvalidParameterError(f"controller must be one of {sorted(ALL_CONTROLLERS)}; got {controller!r}.")
         settings = self._certificate_settings(overrides)
 
         def build() -> Certificate:
             margin = self.margin()
             if controller == "baseline":
                 margin = margin.to_time_invariant()
-            poly = dodecahedron() if controller == "c-mpc" else cube()
+            poly = {"c-mpc": self.polytope, "ball-mpc": ball}.get(controller, cube)()
             return self._certify(margin, poly, settings, False)
 
         return self._once(f"controller:{controller}:{sorted(settings.items())!r}", build, f"certificate of {controller}")
@@ -613,8 +616,8 @@ class Scenario:
         -------
         CascadeResult
         """
-        if controller not in CONTROLLERS:
-            raise InvalidParameterError(f"controller must be one of {sorted(CONTROLLERS)}; got {controller!r}.")
+        if controller not in ALL_CONTROLLERS:
+            raise InvalidParameterError(f"controller must be one of {sorted(ALL_CONTROLLERS)}; got {controller!r}.")
         steps = None if duration is None else self.steps_of(duration)
         mpc = TrackingMPC(self.controller_certificate(controller), backend=backend, solver_settings=solver_settings)
         return run_cascade(
@@ -626,7 +629,7 @@ class Scenario:
 
 
 def controller_certificate(scenario: Scenario, controller: str, **overrides: Any) -> Certificate:
-    """:meth:`Scenario.controller_certificate`: the certificate of ``"c-mpc"``, ``"d-mpc"`` or ``"baseline"``."""
+    """:meth:`Scenario.controller_certificate`: the certificate of ``"c-mpc"``, ``"d-mpc"``, ``"baseline"`` or ``"ball-mpc"``."""
     if not isinstance(scenario, Scenario):
         raise InvalidParameterError(
             f"scenario must be a Scenario (from load_scenario or paper_scenario); got {type(scenario).__name__}."

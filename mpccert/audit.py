@@ -359,7 +359,7 @@ CLAIMS: tuple[_Claim, ...] = (
     _Claim("fallback", "sat(K x) lies in U'_0|k for a_d, eta in U_0|k [Theorem 3, Appendix F, Lemma 4]",
            _s_pair, _m_fallback, _j_kx, needs_gain=True, batch=8),
     _Claim("terminal", "V(A x + B sat(K x)) - V(x) <= -(x'Qx + sat(Kx)'R sat(Kx)) [Theorem 3, eq. (theta), Appendix F]",
-           _s_theorem1, _m_terminal, _j_x, needs_gain=True, batch=0, targeted=False),
+           _s_theorem1, _m_terminal, _j_x, needs_gain=True, batch=0, targeted=True),
     _Claim("closed_loop", "J*(x_k+1) - J*(x_k) <= -stage(x_k, u_k) + 1e-6 J* + 1e-8 along MPC runs [Theorem 3]",
            _s_mpc, _m_mpc, _j_mpc, needs_gain=True, closed_loop=True),
 )

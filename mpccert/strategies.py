@@ -493,10 +493,7 @@ def states(scale_min: float = 1e-3, scale_max: float = 1e3, *, dim: int = 12) ->
 def critical_indices(certificate: Certificate) -> list[int]:
     r"""The sample indices where the certificate's bounds are attained, and their neighbours.
 
-    :math:`	ilde
-ho^+_{\min}`, :math:`ar
-ho^+_{\min}` and :math:`
-ho_{\min}`
+    :math:`\tilde\rho^+_{\min}`, :math:`\bar\rho^+_{\min}` and :math:`\rho_{\min}`
     of eq. (R star bound) (``bounds.k_tilde``, ``k_bar``, ``k_min``) and the
     worst k of the h/γ condition: where Lemma 4 and Theorem 2 are tightest.
     Clipped to ``0 .. len(rho_k) - 2``, sorted, without duplicates.

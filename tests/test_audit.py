@@ -22,10 +22,14 @@ import scipy.optimize
 from hypothesis import given
 from hypothesis import strategies as st
 
+import importlib
+
 import mpccert
-import mpccert.audit
 from mpccert import cli
 from mpccert.audit import CLAIMS, ClaimResult, audit, format_table
+
+# `mpccert.audit` is the function (exported at the top); the module is reached through the import system
+audit_module = importlib.import_module("mpccert.audit")
 from mpccert.claims import (
     fallback_margin,
     input_set_margin,
@@ -178,7 +182,7 @@ def test_cli_json(small_paper_audit, capsys, monkeypatch):
         calls.append((cert, kwargs))
         return small_paper_audit
 
-    monkeypatch.setattr(mpccert.audit, "audit", fake_audit)
+    monkeypatch.setattr(audit_module, "audit", fake_audit)
     assert cli.main(["audit", "--scenario", "paper", "--examples", "20", "--seed", "7", "--json"]) == 0
     ((cert, kwargs),) = calls
     assert isinstance(cert, mpccert.Certificate) and kwargs == {"examples": 20, "seed": 7}
@@ -195,10 +199,10 @@ def test_cli_table_and_exit_status_on_a_counterexample(paper_certificate, capsys
         def certify(self):
             return dataclasses.replace(paper_certificate, u_max=2 * paper_certificate.u_max)
 
-    real = mpccert.audit.audit
+    real = audit_module.audit
     monkeypatch.setattr(cli, "_scenario", lambda args: Broken())
     # the real audit, on the two claims a doubled u_max breaks (all claims: test_small_paper_audit_...)
-    monkeypatch.setattr(mpccert.audit, "audit", lambda cert, **kw: real(cert, claims=["cube", "inscribed"], **kw))
+    monkeypatch.setattr(audit_module, "audit", lambda cert, **kw: real(cert, claims=["cube", "inscribed"], **kw))
     assert cli.main(["audit", "--scenario", "paper", "--examples", "15"]) == 1
     out = capsys.readouterr().out
     assert out.startswith("scenario: broken (<test>)")

@@ -14,6 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
 MODULES = [
     "mpccert.layout", "mpccert.model", "mpccert.reference", "mpccert.margin", "mpccert.polytope",
+    "mpccert.polytope_core", "mpccert.inscribed",
     "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.mpc", "mpccert.simulate",
     "mpccert.scenario", "mpccert.study", "mpccert.citations", "mpccert.claims", "mpccert.notation", "mpccert.repair",
     "mpccert.trajectories",

@@ -17,11 +17,18 @@ is its minimum over a *closed* sampling interval.  The paper writes
 :math:`\rho(k) = \rho_{0|k}`; since :math:`\rho_{i|k} = \rho(k+i)`, one
 sequence :math:`\rho(j)`, :math:`j = 0, \dots, K+N-1`, serves every MPC
 step :math:`k < K` and every prediction step :math:`i \le N`.
+
+The h/γ condition on given radii (:func:`hgamma_condition`,
+:class:`HGammaCondition`, :class:`HGammaGrid`) lives in
+:mod:`mpccert.hgamma`, the numerical search for the thrust extrema per
+interval in the private :mod:`mpccert._interval_extrema`; both are
+re-exported here.  This module keeps the margin itself
+(:class:`ThrustMargin`, its proved enclosure :class:`RhoEnclosure`) and
+:func:`hgamma_grid`, which computes :math:`\rho(k)` for every ``h`` of a grid.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -29,11 +36,20 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from ._interval_extrema import (  # noqa: F401 - re-exported: these names lived here
+    _CHUNK_POINTS,
+    _INV_PHI,
+    _candidate_brackets,
+    _exact_thrust_extrema,
+    _golden_section,
+    _thrust_and_rate_function,
+)
 from ._validation import as_positive_int, as_scalar
 from .errors import InfeasibleReferenceError, InvalidParameterError
+from .hgamma import HGammaCondition, HGammaGrid, hgamma_condition  # noqa: F401 - re-exported: these names lived here
 from .model import hgamma_bound
 
-__all__ = ["ThrustMargin", "RhoEnclosure", "HGammaCondition", "HGammaGrid", "SupportsThrust", "hgamma_condition", "hgamma_grid"]
+__all__ = ["ThrustMargin", "RhoEnclosure", "SupportsThrust", "hgamma_grid"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -44,66 +60,6 @@ class SupportsThrust(Protocol):
     def thrust(self, t: Any) -> FloatArray:
         """Reference thrust :math:`\bar T(t)` [m/s²] at the times ``t``, shape ``(n,)``."""
         ...
-
-
-@dataclass(frozen=True, eq=False)
-class HGammaCondition:
-    r"""The h/γ condition of Theorem 2, eq. (h/gam cons), checked for every k.
-
-    .. math::
-
-        \rho(k+1) > e^{-h/\gamma}\,(1 + h/\gamma)\,\rho(k) = (\alpha+\beta)\rho(k).
-
-    Attributes
-    ----------
-    holds : bool
-        The strict inequality holds for every ``k`` in ``0 .. len(ratios)-1``.
-    ratios : (n-1,) ndarray
-        :math:`\rho(k+1)/\rho(k)`.
-    bound : float
-        :math:`e^{-h/\gamma}(1 + h/\gamma)`.
-    worst_k : int
-        :math:`\arg\min_k \rho(k+1)/\rho(k)`.
-    min_ratio : float
-        The ratio at ``worst_k``.
-    margin : float
-        ``min_ratio - bound``; positive when the condition holds.
-    violations : (p,) int ndarray
-        Every ``k`` at which the condition fails.
-    """
-
-    holds: bool
-    ratios: FloatArray
-    bound: float
-    worst_k: int
-    min_ratio: float
-    margin: float
-    violations: npt.NDArray[np.intp]
-
-
-def hgamma_condition(rho_k: Any, h_over_gamma: float) -> HGammaCondition:
-    """Check eq. (h/gam cons) on a sequence :math:`\\rho(k)`; see :class:`HGammaCondition`."""
-    rho_k = np.asarray(rho_k, dtype=np.float64)
-    r = as_scalar("h_over_gamma", h_over_gamma, positive=True)
-    if rho_k.ndim != 1 or rho_k.size < 2:
-        raise InvalidParameterError(
-            f"rho_k must be a sequence of at least two values; got shape {rho_k.shape}."
-        )
-    bound = hgamma_bound(r)
-    ratios = rho_k[1:] / rho_k[:-1]
-    worst = int(np.argmin(ratios))
-    violations = np.flatnonzero(~(ratios > bound))
-    ratios.setflags(write=False)
-    violations.setflags(write=False)
-    return HGammaCondition(
-        holds=violations.size == 0,
-        ratios=ratios,
-        bound=bound,
-        worst_k=worst,
-        min_ratio=float(ratios[worst]),
-        margin=float(ratios[worst] - bound),
-        violations=violations,
-    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -557,163 +513,11 @@ class ThrustMargin:
         )
 
 
-def _exact_thrust_extrema(extrema: Any, n: int, h: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """``reference.thrust_extrema`` on the intervals ``[j h, (j+1) h]``, ``j < n`` (fresh writable arrays)."""
-    j = np.arange(n, dtype=np.float64)
-    lo_T, lo_t, hi_T, hi_t = extrema(j * h, (j + 1.0) * h)
-    return tuple(np.array(x, dtype=np.float64) for x in (lo_T, lo_t, hi_T, hi_t))  # type: ignore[return-value]
-
-
 def _readonly_enclosure(lower: FloatArray, upper: FloatArray, rtol: float, converged: Any, evaluations: int, seconds: float) -> RhoEnclosure:
     arrays = [np.array(lower, dtype=np.float64), np.array(upper, dtype=np.float64), np.array(converged, dtype=bool)]
     for arr in arrays:
         arr.setflags(write=False)
     return RhoEnclosure(arrays[0], arrays[1], float(rtol), arrays[2], int(evaluations), float(seconds))
-
-
-#: Samples evaluated at once by :class:`ThrustMargin` (bounds the memory of long runs).
-_CHUNK_POINTS = 1 << 17
-#: The golden ratio's reciprocal, the step of the golden-section search.
-_INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
-
-
-def _thrust_and_rate_function(reference: Any) -> Any:
-    r"""``sample(t) -> (T_bar(t), dT_bar/dt or None)`` for the dense samples of :class:`ThrustMargin`.
-
-    :math:`\dot{\bar T} = \bar f\cdot\dot{\bar f}/\bar T` with :math:`\bar f = g z_G - D\bar v - \bar a`
-    and :math:`\dot{\bar f} = -D\bar a - \dddot{\bar p}`.  A
-    :class:`~mpccert.reference.FlatReference` gives :math:`\bar v, \bar a, \dddot{\bar p}` once each
-    (the thrust is then computed exactly as :meth:`~mpccert.reference.FlatReference.thrust` does); another
-    reference with ``thrust_vector`` and ``thrust_vector_rate`` uses those; a reference that gives only
-    ``thrust(t)`` gets no derivative: its brackets are then chosen from the sample values alone.
-    """
-    from .reference import FlatReference
-
-    if isinstance(reference, FlatReference):
-        drag, g = reference.drag, reference.g
-
-        def flat(t: FloatArray) -> tuple[FloatArray, FloatArray | None]:
-            v, a, jerk = (reference.derivative(k, t) for k in (1, 2, 3))
-            f = -drag * v - a
-            f[:, 2] += g
-            T = np.linalg.norm(f, axis=1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                return T, np.einsum("ij,ij->i", f, -drag * a - jerk) / T
-
-        return flat
-    thrust = reference.thrust
-    vec = getattr(reference, "thrust_vector", None)
-    vec_rate = getattr(reference, "thrust_vector_rate", None)
-
-    def generic(t: FloatArray) -> tuple[FloatArray, FloatArray | None]:
-        T = np.asarray(thrust(t), dtype=np.float64).reshape(t.shape)
-        if not (callable(vec) and callable(vec_rate)):
-            return T, None
-        f = np.asarray(vec(t), dtype=np.float64)
-        fd = np.asarray(vec_rate(t), dtype=np.float64)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return T, np.einsum("ij,ij->i", f, fd) / T
-
-    return generic
-
-
-def _candidate_brackets(
-    grid: FloatArray, F: FloatArray, dF: FloatArray | None
-) -> tuple[npt.NDArray[np.intp], FloatArray, FloatArray]:
-    r"""Brackets ``(row, a, b)`` that hold a local minimum of ``F`` strictly between samples.
-
-    With the derivative, a sub-interval :math:`[a, b]` between neighbouring samples is a bracket when
-    the samples prove an interior minimum: :math:`F'(a) < 0` and (:math:`F'(b) > 0` or
-    :math:`F(b) \ge F(a)`), or :math:`F'(b) > 0` and :math:`F(a) \ge F(b)`.  Without it, every sample
-    that is a local minimum of the samples (endpoints included) and strictly below at least one
-    neighbour brackets the two sub-intervals around it.  A flat stretch (equal samples, zero
-    derivative) brackets nothing: its samples are its minimum.  This is the fix for the hover cliff:
-    a constant :math:`\rho` used to count every sample as a local minimum.
-    """
-    m, S = F.shape
-    if dF is not None:
-        Fa, Fb, da, db = F[:, :-1], F[:, 1:], dF[:, :-1], dF[:, 1:]
-        cand = ((da < 0) & ((db > 0) | (Fb >= Fa))) | ((db > 0) & (Fa >= Fb))
-        rows, cols = np.nonzero(cand)
-        return rows, grid[rows, cols], grid[rows, cols + 1]
-    left = np.full((m, S), np.inf)
-    right = np.full((m, S), np.inf)
-    left[:, 1:], right[:, :-1] = F[:, :-1], F[:, 1:]
-    has_left = np.zeros((m, S), dtype=bool)
-    has_left[:, 1:] = True
-    has_right = np.zeros((m, S), dtype=bool)
-    has_right[:, :-1] = True
-    local = (F <= left) & (F <= right) & ((has_left & (F < left)) | (has_right & (F < right)))
-    rows, cols = np.nonzero(local)
-    lo = np.maximum(cols - 1, 0)
-    hi = np.minimum(cols + 1, S - 1)
-    return rows, grid[rows, lo], grid[rows, hi]
-
-
-def _golden_section(func: Any, a: FloatArray, b: FloatArray, xatol: float) -> tuple[FloatArray, FloatArray]:
-    """Vectorised golden-section search for a local minimum of ``func`` on every ``[a_i, b_i]``.
-
-    ``func`` maps an ``(m,)`` array of times to ``(m,)`` values; one call per iteration evaluates all
-    brackets at once.  Stops when every bracket is narrower than ``xatol``; returns the best point
-    found in each bracket and its value (interior points only: the caller holds the endpoint values).
-    """
-    if a.size == 0:
-        return a.copy(), a.copy()
-    a, b = a.astype(np.float64, copy=True), b.astype(np.float64, copy=True)
-    c = b - _INV_PHI * (b - a)
-    d = a + _INV_PHI * (b - a)
-    fc, fd = func(c), func(d)
-    width = float(np.max(b - a))
-    iterations = max(0, math.ceil(math.log(max(width, xatol) / xatol) / math.log(1.0 / _INV_PHI)))
-    for _ in range(iterations):
-        left = fc < fd                          # the minimum is in [a, d]: drop (d, b]
-        b = np.where(left, d, b)
-        a = np.where(left, a, c)
-        x = np.where(left, b - _INV_PHI * (b - a), a + _INV_PHI * (b - a))
-        fx = func(x)
-        d, fd, c, fc = (
-            np.where(left, c, x), np.where(left, fc, fx),
-            np.where(left, x, d), np.where(left, fx, fd),
-        )
-    use_c = fc <= fd
-    return np.where(use_c, c, d), np.where(use_c, fc, fd)
-
-
-@dataclass(frozen=True, eq=False)
-class HGammaGrid:
-    r"""The h/γ condition over a grid of sampling periods and filter time constants.
-
-    Attributes
-    ----------
-    h, gamma : (n_h,), (n_g,) ndarray
-        The grid.
-    min_ratio : (n_h,) ndarray
-        :math:`\min_k \rho(k+1)/\rho(k)` for each ``h`` (it depends on ``h``
-        only, through the intervals of eq. R(k)).
-    bound : (n_h, n_g) ndarray
-        :math:`e^{-h/\gamma}(1 + h/\gamma)`.
-    margin : (n_h, n_g) ndarray
-        ``min_ratio[:, None] - bound``; the condition holds where it is > 0.
-    """
-
-    h: FloatArray
-    gamma: FloatArray
-    min_ratio: FloatArray
-    bound: FloatArray
-    margin: FloatArray
-
-    @property
-    def holds(self) -> npt.NDArray[np.bool_]:
-        """Where eq. (h/gam cons) holds, ``(n_h, n_g)``."""
-        return self.margin > 0
-
-    def largest_gamma(self, h: float) -> float | None:
-        """The largest grid γ for which the condition holds at the grid value ``h`` (None if none)."""
-        i = int(np.argmin(np.abs(self.h - h)))
-        if not np.isclose(self.h[i], h):
-            raise InvalidParameterError(f"h = {h} is not on the grid {self.h.tolist()}.")
-        ok = self.holds[i]
-        return float(self.gamma[ok].max()) if ok.any() else None
 
 
 def hgamma_grid(

@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
 MODULES = [
-    "mpccert.layout", "mpccert.model", "mpccert.reference", "mpccert.margin", "mpccert.polytope",
+    "mpccert.layout", "mpccert.model", "mpccert.reference", "mpccert.margin", "mpccert.hgamma", "mpccert.polytope",
     "mpccert.polytope_core", "mpccert.inscribed",
     "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.mpc", "mpccert.simulate",
     "mpccert.scenario", "mpccert.study", "mpccert.citations", "mpccert.claims", "mpccert.notation", "mpccert.repair",

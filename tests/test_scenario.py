@@ -286,7 +286,7 @@ def test_only_the_scenario_reads_its_table_and_imports_are_at_the_top():
 
     root = Path(mpccert.__file__).parent
     assert ".values[" not in (root / "mpc.py").read_text(encoding="utf-8")
-    for name in ("scenario.py", "mpc.py", "outcomes.py"):
+    for name in ("scenario.py", "mpc.py", "_mpc_backends.py", "outcomes.py"):
         tree = ast.parse((root / name).read_text(encoding="utf-8"))
         local = [
             (node.name, sub.lineno)
@@ -294,5 +294,6 @@ def test_only_the_scenario_reads_its_table_and_imports_are_at_the_top():
             for sub in ast.walk(node) if isinstance(sub, (ast.Import, ast.ImportFrom))
         ]
         # clarabel/cvxpy/daqp are optional at import time of the MPC (only built on use): allowed there
-        local = [(f, n) for f, n in local if name != "mpc.py" or f not in ("__init__", "_clarabel_settings", "_retry")]
+        local = [(f, n) for f, n in local
+                 if name not in ("mpc.py", "_mpc_backends.py") or f not in ("__init__", "_clarabel_settings", "_retry")]
         assert not local, f"{name}: imports inside functions at {local}"

@@ -52,7 +52,14 @@ import numpy.typing as npt
 
 from ._validation import as_positive_int
 from .errors import InvalidParameterError
-from .inscribed import InscribedCube, chebyshev_ball, maximize_inscribed_cube  # noqa: F401 - re-exported: these names lived here
+from .inscribed import (  # noqa: F401 - re-exported: these names lived here
+    InscribedCube,
+    _l1_gauge,
+    _rotation_matrices,
+    _rotvec_matrix,
+    chebyshev_ball,
+    maximize_inscribed_cube,
+)
 from .polytope_core import (  # noqa: F401 - re-exported: these names lived here
     DEFAULT_MERGE_TOL,
     Polytope,

@@ -46,7 +46,7 @@ import numpy as np
 
 def _spec(kind: str, n: int, duration: float | None) -> Any:
     from mpccert import paper_scenario
-    from mpccert.sweep import parse_sweep
+    from mpccert.sweeps import parse_sweep
 
     base = paper_scenario()
     if duration is not None:
@@ -59,7 +59,7 @@ def _spec(kind: str, n: int, duration: float | None) -> Any:
 
 def _warm_point(spec: Any) -> Any:
     """A point of the same base outside the timed set (γ = 0.13)."""
-    from mpccert.sweep import parse_sweep
+    from mpccert.sweeps import parse_sweep
 
     warm = parse_sweep({"base": "x", "axes": {"outer_loop.gamma": {"grid": [0.13]}},
                         "compute": spec.compute.to_dict()}, base=spec.base, source="warm-up")
@@ -70,21 +70,60 @@ def _payload(p: Any) -> tuple[Any, ...]:
     return (p.index, p.params, p.point_id, p.changes, p.disturbance)
 
 
-def _row(kind: str, engine: str, workers: int, res: Any, elapsed: float, startup: float) -> dict[str, Any]:
+def _pid_cpu() -> tuple[int, float]:
+    return os.getpid(), time.process_time()
+
+
+def _cluster_cpu(client: Any) -> dict[str, float]:
+    """CPU time [s] so far of every process of a sweep, by role: this one, the workers, and any other.
+
+    A LocalCluster runs its scheduler and its nannies inside this process, so
+    the processes are told apart by pid: ``client`` is this process
+    (client, and for a LocalCluster also scheduler and nannies), ``workers``
+    the worker processes, ``other`` a scheduler or nannies elsewhere.
+    """
+    me, mine = _pid_cpu()
+    out = {"client": mine, "workers": 0.0, "other": 0.0}
+    if client is not None:
+        seen = {me}
+        for pid, cpu in client.run(_pid_cpu).values():
+            if pid not in seen:
+                seen.add(pid)
+                out["workers"] += cpu
+        for pid, cpu in [client.run_on_scheduler(_pid_cpu), *client.run(_pid_cpu, nanny=True).values()]:
+            if pid not in seen:
+                seen.add(pid)
+                out["other"] += cpu
+    return out
+
+
+def _row(kind: str, engine: str, workers: int, res: Any, elapsed: float, startup: float,
+         cpu0: dict[str, float], cpu1: dict[str, float]) -> dict[str, Any]:
     compute = float(sum(r["wall_s"] for r in res.records))
+    compute_cpu = float(sum(r["cpu_s"] for r in res.records))
     n = len(res.records)
     w = max(workers, 1)
+    cpu = {k: cpu1[k] - cpu0[k] for k in cpu0}
+    total_cpu = sum(cpu.values())
+    in_worker = cpu["workers"] if workers else cpu["client"]
     return {
         "kind": kind, "engine": engine, "workers": workers, "points": n, "elapsed_s": elapsed,
         "startup_s": startup, "points_per_s": n / elapsed, "compute_s": compute,
         "compute_per_point_ms": 1e3 * compute / n,
         "overhead": (elapsed * w - compute) / compute if compute > 0 else float("nan"),
+        # CPU time: the points' own thread CPU, the CPU of the process that ran them, and of every process
+        "point_cpu_ms": 1e3 * compute_cpu / n,
+        "process_cpu_ms": 1e3 * in_worker / n,
+        "total_cpu_ms": 1e3 * total_cpu / n,
+        "cpu_overhead": (total_cpu - compute_cpu) / compute_cpu if compute_cpu > 0 else float("nan"),
+        "cpu_by_process_s": cpu,
         "errors": len(res.errors),
     }
 
 
-def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, batch_size: int | None) -> list[dict[str, Any]]:
-    from mpccert.sweep import _run_batch, run_sweep
+def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, batch_size: int | None,
+        profile: bool = False) -> list[dict[str, Any]]:
+    from mpccert.sweep_engine import _run_batch, local_cluster, run_sweep
 
     spec = _spec(kind, n, duration)
     base_dict = spec.base.to_dict()
@@ -94,20 +133,17 @@ def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, 
     t0 = time.perf_counter()
     _run_batch(base_dict, spec.base.source, spec.compute.to_dict(), [warm])
     startup = time.perf_counter() - t0
+    cpu0 = _cluster_cpu(None)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         res = run_sweep(spec, Path(tmp), engine="serial")
-    rows.append(_row(kind, "serial", 0, res, time.perf_counter() - t0, startup))
+    el = time.perf_counter() - t0
+    rows.append(_row(kind, "serial", 0, res, el, startup, cpu0, _cluster_cpu(None)))
     if workers_list:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     for nw in workers_list:
         t0 = time.perf_counter()
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Port .* is already in use")
-            cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                   dashboard_address=None, silence_logs=50)
+        cluster = local_cluster(nw, profile=profile)
         client = Client(cluster)
         try:
             client.wait_for_workers(nw)
@@ -116,16 +152,21 @@ def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, 
                                   workers=[a], pure=False, allow_other_workers=False) for a in addrs]
             client.gather(futs)
             startup = time.perf_counter() - t0
+            cpu0 = _cluster_cpu(client)
             t0 = time.perf_counter()
             with tempfile.TemporaryDirectory() as tmp:
                 res = run_sweep(spec, Path(tmp), client=client, batch_size=batch_size)
-            rows.append(_row(kind, f"dask-{nw}", nw, res, time.perf_counter() - t0, startup))
+            el = time.perf_counter() - t0
+            rows.append(_row(kind, f"dask-{nw}", nw, res, el, startup, cpu0, _cluster_cpu(client)))
         finally:
             client.close()
             cluster.close()
-    serial = rows[0]["points_per_s"]
+    serial = rows[0]
     for r in rows:
-        r["speedup"] = r["points_per_s"] / serial
+        r["speedup"] = r["points_per_s"] / serial["points_per_s"]
+        # what the CPU figures project for an otherwise idle machine with at least `workers` cores:
+        # the serial point's CPU against this engine's CPU per point (every process) spread over its workers
+        r["projected_speedup"] = max(1, r["workers"]) * serial["total_cpu_ms"] / r["total_cpu_ms"]
     return rows
 
 
@@ -137,6 +178,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--workers", default="1,2", help="worker counts, comma-separated (default 1,2; 0: serial only)")
     ap.add_argument("--duration", type=float, help="cut the paper run to this many seconds (default: 25 s)")
     ap.add_argument("--batch-size", type=int, help="points per task (default: the sweep's own choice)")
+    ap.add_argument("--profile", action="store_true",
+                    help="keep Dask's statistical profiler on in the workers (the sweep turns it off)")
     args = ap.parse_args(argv)
     try:
         workers = [int(w) for w in args.workers.split(",") if w.strip() and int(w) != 0]
@@ -146,21 +189,30 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error("--workers must be >= 1 (0: serial only) and the point counts >= 0")
     rows: list[dict[str, Any]] = []
     if args.cert_points:
-        rows += run("certificate", args.cert_points, workers, args.duration, args.batch_size)
+        rows += run("certificate", args.cert_points, workers, args.duration, args.batch_size, args.profile)
     if args.cl_points:
-        rows += run("closed-loop", args.cl_points, workers, args.duration, args.batch_size)
+        rows += run("closed-loop", args.cl_points, workers, args.duration, args.batch_size, args.profile)
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
-    print(f"mpccert sweep scaling on {os.cpu_count()} cores (load average {os.getloadavg()[0]:.1f} at the end)")
+    print(f"mpccert sweep scaling on {os.cpu_count()} cores (load average {os.getloadavg()[0]:.1f} at the end; "
+          f"worker profiler {'on' if args.profile else 'off'})")
     head = (f"{'kind':<12} {'engine':<8} {'points':>6} {'elapsed s':>9} {'points/s':>9} {'speedup':>7} "
-            f"{'ms/point':>9} {'overhead':>8} {'startup s':>9}")
+            f"{'ms/point':>9} {'overhead':>8} | {'cpu ms/pt':>9} {'proc cpu':>9} {'all cpu':>9} {'cpu ovh':>7} "
+            f"{'proj.':>5} | {'startup s':>9}")
     print(head)
     print("-" * len(head))
     for r in rows:
         print(f"{r['kind']:<12} {r['engine']:<8} {r['points']:>6d} {r['elapsed_s']:>9.2f} {r['points_per_s']:>9.2f} "
-              f"{r['speedup']:>7.2f} {r['compute_per_point_ms']:>9.1f} {r['overhead']:>8.1%} {r['startup_s']:>9.1f}")
-    print("ms/point: a point's own compute (inside the worker); overhead: (elapsed x workers - compute) / compute.")
+              f"{r['speedup']:>7.2f} {r['compute_per_point_ms']:>9.1f} {r['overhead']:>8.1%} | "
+              f"{r['point_cpu_ms']:>9.1f} {r['process_cpu_ms']:>9.1f} {r['total_cpu_ms']:>9.1f} "
+              f"{r['cpu_overhead']:>7.1%} {r['projected_speedup']:>5.2f} | {r['startup_s']:>9.1f}")
+    print("wall: ms/point = a point's own wall time (inside the worker); overhead = (elapsed x workers - compute) / compute.")
+    print("CPU (load-insensitive): cpu ms/pt = the point's thread CPU; proc cpu = CPU per point of the process(es) "
+          "that ran the points;")
+    print("  all cpu = CPU per point of every process (client, scheduler, workers, nannies); cpu ovh = (all - points) / "
+          "points (issue 14: <= 5 %);")
+    print("  proj. = workers x serial all-cpu / this all-cpu: the speed-up these CPU costs allow on an idle machine.")
     return 0
 
 

@@ -18,7 +18,7 @@ MODULES = [
     "mpccert.mpc", "mpccert.simulate", "mpccert.study", "mpccert.scenario", "mpccert.report", "mpccert.plots",
     "mpccert.errors", "mpccert.citations",
 ]
-OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.audit", "mpccert.sweep"]
+OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.audit", "mpccert.sweeps"]
 
 
 def _signature(obj: object) -> str:

@@ -45,7 +45,7 @@ from .reference import FlatReference
 from .report import write_report
 from .rigorous import RigorousProof
 from .scenario import Scenario, load_scenario, paper_scenario
-from .sweep import PlantDisturbance, SweepResult, load_sweep, sweep
+from .sweeps import PlantDisturbance, SweepResult, load_sweep, sweep
 from .simulate import SimulationResult, initial_error_at_rest, simulate_outer_loop
 from .stability import (
     Controllability,

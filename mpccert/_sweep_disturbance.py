@@ -1,4 +1,4 @@
-r"""A disturbed outer-loop plant for robustness Monte Carlo (used by :mod:`mpccert.sweep`).
+r"""A disturbed outer-loop plant for robustness Monte Carlo (used by :mod:`mpccert.sweeps`).
 
 The controller keeps the nominal model :math:`x^+ = A_d x + B_d u`; the plant
 differs.  In the error coordinates of the outer loop,

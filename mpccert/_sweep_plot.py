@@ -12,7 +12,8 @@ __all__ = ["write_sweep_plots", "sweep_summary_markdown", "flip_points"]
 
 
 def _load(out_dir: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    from .sweep import ResultStore, SweepError
+    from .sweep_spec import SweepError
+    from .sweep_store import ResultStore
 
     db = out_dir / "results.sqlite"
     if not db.exists():
@@ -259,7 +260,7 @@ def write_sweep_plots(out_dir: str | Path, *, metric: str | None = None) -> list
     -------
     list of Path
     """
-    from .sweep import SweepError
+    from .sweep_spec import SweepError
 
     out = Path(out_dir)
     spec, recs = _load(out)

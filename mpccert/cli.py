@@ -294,7 +294,7 @@ def _sweep_progress(done: int, total: int, elapsed: float) -> None:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .sweep import SweepEngineError, load_sweep, run_sweep
+    from .sweeps import SweepEngineError, load_sweep, run_sweep
 
     out = Path(args.out)
     if args.resume and not (out / "results.sqlite").exists():

@@ -232,7 +232,8 @@ class Scenario:
                 out[section] = {k: plain(v) for k, v in table.items() if v is not None}
         return out
 
-    def updated(self, changes: dict[str, Any], *, source: str | None = None) -> "Scenario":
+    def updated(self, changes: dict[str, Any], *, source: str | None = None,
+                prebuilt: Callable[["Scenario"], None] | None = None) -> "Scenario":
         """A new, re-validated scenario with some values replaced.
 
         Parameters
@@ -242,6 +243,8 @@ class Scenario:
             exist in :data:`SCHEMA`.
         source : str, optional
             Label of the new scenario; default ``"<source> (modified)"``.
+        prebuilt : callable, optional
+            Passed to :func:`parse_scenario`.
 
         Examples
         --------
@@ -256,7 +259,7 @@ class Scenario:
                 raise ScenarioError(f"unknown scenario key {dotted!r}; see mpccert.scenario.SCHEMA.")
             table = data if section == "" else data.setdefault(section, {})
             table[key] = list(value) if isinstance(value, tuple) else value
-        return parse_scenario(data, source=source or f"{self.source} (modified)")
+        return parse_scenario(data, source=source or f"{self.source} (modified)", prebuilt=prebuilt)
 
     def _once(self, key: str, build: Callable[[], Any], label: str) -> Any:
         if key not in self._cache:
@@ -412,8 +415,23 @@ class Scenario:
         )
 
 
-def parse_scenario(data: dict[str, Any], *, source: str = "<memory>") -> Scenario:
+def parse_scenario(data: dict[str, Any], *, source: str = "<memory>",
+                   prebuilt: Callable[[Scenario], None] | None = None) -> Scenario:
     """Validate a scenario given as a dict (the parsed TOML) and fill in defaults.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML.
+    source : str, optional
+        Label used in messages.
+    prebuilt : callable, optional
+        ``prebuilt(scenario)`` is called after the values are checked and
+        before the objects are built and validated; it may put into
+        ``scenario._cache`` objects the caller built earlier *from the same
+        inputs* (the sweep's per-worker pool, :mod:`mpccert.sweep_engine`), so
+        that the reference's lambdified functions are not rebuilt for every
+        sweep point.  The validation itself still runs on them.
 
     Raises
     ------
@@ -457,6 +475,8 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<memory>") -> Scenari
         values[section] = out
     _check_values(values, source)
     scenario = Scenario(values, source)
+    if prebuilt is not None:
+        prebuilt(scenario)
     scenario._validate()
     return scenario
 

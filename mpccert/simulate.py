@@ -294,7 +294,7 @@ def simulate_outer_loop(
         (endpoints included); default 20.
     disturbance : object, optional
         A disturbed plant for robustness studies, e.g.
-        :class:`~mpccert.sweep.PlantDisturbance`.  The controller keeps the
+        :class:`~mpccert.sweeps.PlantDisturbance`.  The controller keeps the
         nominal model; the object supplies ``start(model, reference, K)``
         (called once), ``measure(k, x)`` (the state the MPC sees),
         ``step(k, x, u)`` (the next true state, instead of

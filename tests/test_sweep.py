@@ -1,4 +1,4 @@
-"""mpccert.sweep: sweep files, the Dask engine on a real LocalCluster, resumable results, disturbances.
+"""mpccert.sweeps (the API behind mpccert.sweep): sweep files, the Dask engine on a real LocalCluster, resumable results, disturbances.
 
 One LocalCluster of 2 worker processes is started for the module.  The base
 scenario is the paper's with a 1 s run and N = 5, so a point costs well under
@@ -23,7 +23,7 @@ import pytest
 from mpccert import hgamma_grid, paper_scenario
 from mpccert.cli import main
 from mpccert.errors import InvalidParameterError
-from mpccert.sweep import (
+from mpccert.sweeps import (
     PlantDisturbance,
     ResultStore,
     SweepError,
@@ -32,10 +32,10 @@ from mpccert.sweep import (
     run_sweep,
     write_sweep_plots,
 )
-from mpccert.sweep import sweep as sweep_api
+from mpccert.sweeps import sweep as sweep_api
 
 ROOT = Path(__file__).resolve().parents[1]
-VOLATILE = ("wall_s", "worker", "run_id")
+VOLATILE = ("wall_s", "cpu_s", "worker", "run_id")
 
 
 def _short_text() -> str:
@@ -55,10 +55,10 @@ def base_file(tmp_path_factory):
 @pytest.fixture(scope="module")
 def base(base_file):
     from mpccert import load_scenario
-    from mpccert.sweep import _prime
+    from mpccert.sweeps import POOL
 
     scenario = load_scenario(base_file)
-    _prime(scenario)  # the in-process (serial) points reuse its reference and margin
+    POOL.prime(scenario)  # the in-process (serial) points reuse its reference and margin
     return scenario
 
 

@@ -8,10 +8,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["write_sweep_plots", "sweep_summary_markdown", "flip_points"]
+__all__ = ["write_sweep_plots", "sweep_summary_markdown", "flip_points", "controller_outcomes", "check_failures",
+           "flag_flips", "load_results"]
 
 
-def _load(out_dir: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+def load_results(out_dir: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The stored sweep description and its records in sweep order (raises SweepError without a database)."""
     from .sweep_spec import SweepError
     from .sweep_store import ResultStore
 
@@ -180,6 +182,59 @@ def _kept_fraction(recs: Sequence[dict[str, Any]], c: str) -> float:
     return sum(bool(f) for f in flags) / len(flags) if flags else math.nan
 
 
+def controller_outcomes(spec: dict[str, Any], recs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per controller: runs, constraints kept, certified, certified yet violated, combined RMSE median and range."""
+    out = []
+    for c in spec.get("compute", {}).get("closed_loop", []):
+        flags = [r for r in recs if r.get(f"{c}.constraints_kept") is not None]
+        rm = np.array([_num(r.get(f"{c}.rmse_combined")) for r in flags])
+        rm = rm[np.isfinite(rm)]
+        row = {"controller": c, "runs": len(flags),
+               "kept": sum(1 for r in flags if r[f"{c}.constraints_kept"]),
+               "certified": sum(1 for r in flags if r.get(f"{c}.certified")),
+               "violated_certified": sum(1 for r in flags if r.get(f"{c}.violated_certified")),
+               "rmse_median": float(np.median(rm)) if rm.size else None,
+               "rmse_min": float(rm.min()) if rm.size else None, "rmse_max": float(rm.max()) if rm.size else None}
+        for sub in ("cascade.",):
+            cf = [r for r in recs if r.get(f"{c}.{sub}constraints_kept") is not None]
+            if cf:
+                row["cascade_runs"] = len(cf)
+                row["cascade_kept"] = sum(1 for r in cf if r[f"{c}.{sub}constraints_kept"])
+        out.append(row)
+    return out
+
+
+def check_failures(spec: dict[str, Any], recs: Sequence[dict[str, Any]]) -> list[tuple[str, int, str]]:
+    """Each check that fails somewhere: (check key, points failing, the first failing point's axis values)."""
+    keys = [a["key"] for a in spec.get("axes", [])]
+    check_keys = sorted({k[:-6] for r in recs for k in r if k.startswith("check.") and k.endswith(".holds")},
+                        key=lambda k: min((i for i, r in enumerate(recs) if f"{k}.holds" in r), default=0))
+    out = []
+    for ck in check_keys:
+        bad = [r for r in recs if r.get(f"{ck}.holds") is False]
+        if bad:
+            out.append((ck[6:], len(bad), ", ".join(f"{k} = {bad[0].get(k)}" for k in keys)))
+    return out
+
+
+def flag_flips(spec: dict[str, Any], recs: Sequence[dict[str, Any]]) -> tuple[str | None, list[str]]:
+    """The ordered axis and, per flag (certificate, certified, constraints kept), where it flips along it."""
+    grid_keys = {a["key"] for a in spec.get("axes", []) if a.get("kind") == "grid"}
+    varying = [k for k in _varying(spec, recs) if all(isinstance(r.get(k), (int, float)) for r in recs)]
+    # flips along an axis mean something for an ordered grid, not for random draws (Monte Carlo)
+    if not (varying and varying[0] in grid_keys and not spec.get("disturbed") and (
+            len(varying) == 1 or spec.get("combine") == "zip")):
+        return None, []
+    flags = (["holds"] if spec.get("compute", {}).get("certificate", True) else []) + [
+        f"{c}.{f}" for c in spec.get("compute", {}).get("closed_loop", []) for f in ("certified", "constraints_kept")]
+    lines = []
+    for flag in flags:
+        flips = flip_points(recs, varying[0], flag)
+        if flips:
+            lines.append(f"{flag} flips on {varying[0]} between: " + "; ".join(f"{a:g} and {b:g}" for a, b in flips))
+    return varying[0], lines
+
+
 def sweep_summary_markdown(spec: dict[str, Any], recs: Sequence[dict[str, Any]]) -> str:
     """A short Markdown summary: counts, where each check first fails, closed-loop outcomes, slowest points."""
     keys = [a["key"] for a in spec.get("axes", [])]
@@ -190,43 +245,23 @@ def sweep_summary_markdown(spec: dict[str, Any], recs: Sequence[dict[str, Any]])
     if spec.get("compute", {}).get("certificate", True):
         holds = sum(1 for r in recs if r.get("holds") is True)
         lines.append(f"- certificate holds: {holds} of {n}")
-    for c in spec.get("compute", {}).get("closed_loop", []):
-        flags = [r for r in recs if r.get(f"{c}.constraints_kept") is not None]
-        kept = sum(1 for r in flags if r[f"{c}.constraints_kept"])
-        viol = sum(1 for r in flags if r.get(f"{c}.violated_certified"))
-        cert = sum(1 for r in flags if r.get(f"{c}.certified"))
-        rm = np.array([_num(r.get(f"{c}.rmse_combined")) for r in flags])
-        rm = rm[np.isfinite(rm)]
-        med = f"{np.median(rm):.4g} m (range {rm.min():.4g} to {rm.max():.4g})" if rm.size else "n/a"
-        lines.append(f"- {c}: {len(flags)} runs, constraints kept in {kept} ({kept / max(len(flags), 1):.1%}); "
-                     f"certified: {cert}; certified yet violated: {viol}; combined RMSE median {med}")
-    check_keys = sorted({k[:-6] for r in recs for k in r if k.startswith("check.") and k.endswith(".holds")},
-                        key=lambda k: min((i for i, r in enumerate(recs) if f"{k}.holds" in r), default=0))
-    first_fail = []
-    for ck in check_keys:
-        bad = [r for r in recs if r.get(f"{ck}.holds") is False]
-        if bad:
-            r = bad[0]
-            where = ", ".join(f"{k} = {r.get(k)}" for k in keys)
-            first_fail.append(f"| {ck[6:]} | {len(bad)} | {where} |")
-    if first_fail:
+    for row in controller_outcomes(spec, recs):
+        c, runs, kept = row["controller"], row["runs"], row["kept"]
+        med = (f"{row['rmse_median']:.4g} m (range {row['rmse_min']:.4g} to {row['rmse_max']:.4g})"
+               if row["rmse_median"] is not None else "n/a")
+        lines.append(f"- {c}: {runs} runs, constraints kept in {kept} ({kept / max(runs, 1):.1%}); "
+                     f"certified: {row['certified']}; certified yet violated: {row['violated_certified']}; "
+                     f"combined RMSE median {med}")
+        if "cascade_runs" in row:
+            lines.append(f"- {c} cascade: {row['cascade_runs']} runs, constraints kept in {row['cascade_kept']} "
+                         f"({row['cascade_kept'] / max(row['cascade_runs'], 1):.1%})")
+    fails = check_failures(spec, recs)
+    if fails:
         lines += ["", "## Checks that fail", "", "| check | points failing | first failing point (sweep order) |",
-                  "|---|---:|---|", *first_fail]
-    grid_keys = {a["key"] for a in spec.get("axes", []) if a.get("kind") == "grid"}
-    varying = [k for k in _varying(spec, recs) if all(isinstance(r.get(k), (int, float)) for r in recs)]
-    # flips along an axis mean something for an ordered grid, not for random draws (Monte Carlo)
-    if varying and varying[0] in grid_keys and not spec.get("disturbed") and (
-            len(varying) == 1 or spec.get("combine") == "zip"):
-        flags = (["holds"] if spec.get("compute", {}).get("certificate", True) else []) + [
-            f"{c}.{f}" for c in spec.get("compute", {}).get("closed_loop", []) for f in ("certified", "constraints_kept")]
-        flip_lines = []
-        for flag in flags:
-            flips = flip_points(recs, varying[0], flag)
-            if flips:
-                flip_lines.append(f"- {flag} flips on {varying[0]} between: "
-                             + "; ".join(f"{a:g} and {b:g}" for a, b in flips))
-        if flip_lines:
-            lines += ["", f"## Where a flag flips along {varying[0]}", "", *flip_lines]
+                  "|---|---:|---|", *(f"| {c} | {k} | {w} |" for c, k, w in fails)]
+    axis, flips = flag_flips(spec, recs)
+    if flips:
+        lines += ["", f"## Where a flag flips along {axis}", "", *(f"- {f}" for f in flips)]
     if errs:
         lines += ["", "## Points that raised", "", "| point | error |", "|---|---|"]
         for r in errs[:10]:
@@ -263,7 +298,7 @@ def write_sweep_plots(out_dir: str | Path, *, metric: str | None = None) -> list
     from .sweep_spec import SweepError
 
     out = Path(out_dir)
-    spec, recs = _load(out)
+    spec, recs = load_results(out)
     metric = metric or _default_metric(spec)
     if recs and not any(metric in r for r in recs):
         cols = sorted({k for r in recs for k in r})

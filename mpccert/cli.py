@@ -268,6 +268,18 @@ def _terminal_progress(label: str, done: int, total: int) -> None:
     sys.stderr.flush()
 
 
+def _sweep_dir(args: argparse.Namespace) -> Any:
+    """``report --sweep DIR``: the sweep's output directory (a Path), checked before any work."""
+    from pathlib import Path
+
+    if getattr(args, "sweep", None) is None:
+        return None
+    d = Path(args.sweep)
+    if not (d / "results.sqlite").is_file():
+        raise _UsageError(f"--sweep {args.sweep!r}: no results.sqlite there; give the --out DIR of `mpccert sweep`")
+    return d
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from .report import write_report
 
@@ -277,7 +289,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     progress = _terminal_progress if sys.stderr.isatty() else None
     try:
         rep = write_report(scenario, args.out, cascade=args.cascade, audit=args.audit,
-                           audit_examples=args.examples, progress=progress)
+                           audit_examples=args.examples, progress=progress, sweep=_sweep_dir(args))
     except OSError as exc:
         raise _UsageError(f"cannot write the report to {args.out!r}: {exc.strerror or exc}") from exc
     print(f"wrote {rep.html} and {rep.markdown} with {len(rep.figures)} figures")
@@ -420,6 +432,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default="report", help="output directory (default ./report)")
     p.add_argument("--cascade", action="store_true", help="include the nonlinear cascade simulation")
     p.add_argument("--audit", action="store_true", help="include the property audit")
+    p.add_argument("--sweep", metavar="DIR", help="include the summary and map of the sweep in DIR (mpccert sweep --out DIR)")
     p.add_argument("--examples", type=_examples, default=100,
                    help=f"examples per claim for --audit (default 100, at most {MAX_REPORT_EXAMPLES})")
     p.set_defaults(func=_cmd_report)

@@ -376,6 +376,7 @@ def write_report(
     audit: bool = False,
     audit_examples: int = 100,
     progress: Progress | None = None,
+    sweep: str | Path | None = None,
 ) -> Report:
     """Write ``report.md``, ``report.html`` and their PNG figures into ``out_dir``.
 
@@ -394,6 +395,9 @@ def write_report(
     audit_examples : int, optional
     progress : callable, optional
         Called as ``progress(label, done, total)`` before each long step.
+    sweep : path, optional
+        A sweep's output directory (``mpccert sweep --out DIR``): adds a
+        section with its summary and map (:mod:`mpccert._sweep_report`).
 
     Returns
     -------
@@ -405,6 +409,12 @@ def write_report(
         scenario, out, simulate=simulate, cascade=cascade, audit=audit,
         audit_examples=audit_examples, progress=progress,
     )
+    if sweep is not None:
+        from ._sweep_report import sweep_blocks
+
+        sweep_section, sweep_figures = sweep_blocks(sweep, out)
+        blocks += sweep_section
+        figures += sweep_figures
     md_path, html_path = out / "report.md", out / "report.html"
     md_path.write_text(_md(blocks), encoding="utf-8")
     html_path.write_text(_html(blocks, f"mpccert report: {scenario.name}"), encoding="utf-8")

@@ -485,3 +485,33 @@ def test_cascade_columns(base):
         assert r[f"d-mpc.cascade.{col}"] is not None
     # the cascade flies the nonlinear body: its RMSE differs from the outer loop's
     assert r["d-mpc.cascade.rmse_combined"] != r["d-mpc.rmse_combined"]
+
+
+# ------------------------------------------------------------------ the sweep section of mpccert report
+def test_report_sweep_section(tmp_path, base, base_file, capsys):
+    from mpccert import write_report
+
+    sdir = tmp_path / "sw"
+    axes = {"outer_loop.gamma": {"grid": [0.1, 0.2, 0.3]}}
+    res = sweep_api(base, axes, compute={"closed_loop": ["c-mpc"]}, engine="serial", out=sdir)
+    rep = write_report(base, tmp_path / "rep", simulate=False, sweep=sdir)
+    md = rep.markdown.read_text(encoding="utf-8")
+    html = rep.html.read_text(encoding="utf-8")
+    assert "## Sweep: sweep()" in md and "Points stored: 3 of 3" in md
+    holds = sum(1 for r in res if r["holds"])
+    assert 0 < holds < 3 and f"Certificate holds at {holds} of 3 points" in md
+    assert f"points that raised: {len(res.errors)}." in md
+    runs = sum(1 for r in res if r.get("c-mpc.constraints_kept") is not None)
+    assert runs and f"| c-mpc | {runs} |" in md and "holds flips on outer_loop.gamma" in md
+    assert "| hgamma |" in md  # the failing check is listed
+    fig = tmp_path / "rep" / "sweep_line.png"
+    assert fig in rep.figures and fig.stat().st_size > 1000 and "sweep_line.png" in html
+    # a partial sweep says so: drop a row from the database
+    with sqlite3.connect(sdir / "results.sqlite") as db:
+        db.execute("DELETE FROM points WHERE point_id = (SELECT point_id FROM points LIMIT 1)")
+    md = write_report(base, tmp_path / "rep2", simulate=False, sweep=sdir).markdown.read_text(encoding="utf-8")
+    assert "Points stored: 2 of 3 (the sweep is incomplete" in md
+    # the CLI refuses a directory without results before any work, naming the option
+    assert main(["report", str(base_file), "--out", str(tmp_path / "rep3"), "--sweep", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--sweep" in err and "results.sqlite" in err and not (tmp_path / "rep3").exists()

@@ -51,6 +51,7 @@ DISTURBANCE_KEYS: dict[str, str] = {
     "position_noise": "standard deviation of the position measurement noise [m], a number or 3",
     "velocity_noise": "standard deviation of the velocity measurement noise [m/s], a number or 3",
     "substeps": "exact sub-intervals per sample for the disturbed plant (integer >= 1)",
+    "inner_delay": "delay of the attitude loop's torque [s], >= 0 (the cascade only: compute.cascade = true)",
     "seed": "seed of the gusts and the noise (integer >= 0); default: derived from the point",
 }
 """The keys of a sweep's ``[disturbance]`` table and of ``disturbance.*`` axes."""
@@ -98,6 +99,23 @@ class PlantDisturbance:
         Exact sub-intervals per sample; default 10.
     seed : int, optional
         Seed of the gusts and the noise; default 0.
+    inner_delay : float, optional
+        Delay [s] of the attitude loop's torque in the cascade: the body
+        receives at time t the torque the law eq. (tau) commanded at
+        t − inner_delay (interpolated linearly between RK4 nodes; before the
+        run starts, the first commanded torque).  Default 0.  The outer-loop
+        simulation has no inner loop; this acts only in
+        :func:`~mpccert.cascade.run_cascade`.
+
+    Notes
+    -----
+    In the cascade (:meth:`cascade_start`, :meth:`cascade_field`) the
+    disturbance acts on the nonlinear body: its translational dynamics become
+    :math:`\dot v = g e_3 - k_T T R e_3 - D_t v + w(t)` (NED; the model's is
+    :math:`g e_3 - T R e_3 - D v`), the attitude dynamics receive the delayed
+    torque, and the MPC sees :math:`\tilde p, \tilde v` with the same
+    measurement noise as in the outer loop.  The gusts are drawn on a grid of
+    ``h/50`` and interpolated linearly at the RK4 stage times.
     """
 
     wind: Any = (0.0, 0.0, 0.0)
@@ -109,6 +127,7 @@ class PlantDisturbance:
     velocity_noise: Any = 0.0
     substeps: int = 10
     seed: int = 0
+    inner_delay: float = 0.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -117,6 +136,10 @@ class PlantDisturbance:
         set_(self, "drag_factor", tuple(_vec3("drag_factor", self.drag_factor, positive=True)))
         set_(self, "position_noise", tuple(_vec3("position_noise", self.position_noise, nonneg=True)))
         set_(self, "velocity_noise", tuple(_vec3("velocity_noise", self.velocity_noise, nonneg=True)))
+        d = self.inner_delay
+        if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d < 0:
+            raise InvalidParameterError(f"disturbance.inner_delay must be a number >= 0 [s]; got {d!r}.")
+        set_(self, "inner_delay", float(d))
         for name in ("gust_tau", "thrust_gain"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
@@ -135,6 +158,7 @@ class PlantDisturbance:
         return (
             not any(self.wind) and not any(self.gust_std) and all(f == 1.0 for f in self.drag_factor)
             and self.thrust_gain == 1.0 and not any(self.position_noise) and not any(self.velocity_noise)
+            and self.inner_delay == 0.0
         )
 
     def describe(self) -> dict[str, Any]:
@@ -143,7 +167,7 @@ class PlantDisturbance:
             "wind": list(self.wind), "gust_std": list(self.gust_std), "gust_tau": self.gust_tau,
             "drag_factor": list(self.drag_factor), "thrust_gain": self.thrust_gain,
             "position_noise": list(self.position_noise), "velocity_noise": list(self.velocity_noise),
-            "substeps": self.substeps, "seed": self.seed,
+            "substeps": self.substeps, "seed": self.seed, "inner_delay": self.inner_delay,
         }
 
     # ------------------------------------------------------------ the hook
@@ -213,3 +237,82 @@ class PlantDisturbance:
         if "wind" not in self._state:
             raise InvalidParameterError("wind_samples() needs a run: call start() first.")
         return np.array(self._state["wind"])
+
+    # ------------------------------------------------------------ the cascade's hook
+    def _gusts(self, t: FloatArray, rng: np.random.Generator) -> FloatArray:
+        """The Gauss–Markov gusts on the increasing grid ``t`` (exactly discretised)."""
+        sigma = np.asarray(self.gust_std)
+        gust = np.zeros((t.size, 3))
+        if np.any(sigma > 0):
+            xi = rng.standard_normal((t.size, 3))
+            gust[0] = sigma * xi[0]
+            for j in range(1, t.size):
+                a = math.exp(-(t[j] - t[j - 1]) / self.gust_tau)
+                gust[j] = a * gust[j - 1] + sigma * math.sqrt(1.0 - a * a) * xi[j]
+        return gust
+
+    def cascade_start(self, vehicle: Any, K: int, h: float) -> None:
+        """Prepare a cascade run of ``K`` samples of ``h`` for ``vehicle`` (draws the gusts and the noise)."""
+        ss = np.random.SeedSequence(self.seed)
+        gust_rng, noise_rng = (np.random.default_rng(s) for s in ss.spawn(2))
+        t = np.linspace(0.0, K * h, 50 * K + 1)
+        w = np.asarray(self.wind)[None, :] + self._gusts(t, gust_rng)
+        drag = np.asarray(vehicle.drag, dtype=np.float64)
+        self._state.update(
+            t_wind=t, wind_grid=w, wind=w, noise_rng=noise_rng,
+            dD=(drag * (np.asarray(self.drag_factor) - 1.0)).tolist(), kT1=self.thrust_gain - 1.0,
+            Ji=np.asarray(vehicle.J_inv, dtype=np.float64), tau_t=[], tau_v=[],
+        )
+
+    def _wind_at(self, t: float) -> FloatArray:
+        st = self._state
+        tg, w = st["t_wind"], st["wind_grid"]
+        return np.array([np.interp(t, tg, w[:, i]) for i in range(3)])
+
+    def _delayed_torque(self, t: float, tau_now: Any) -> FloatArray:
+        ts, vs = self._state["tau_t"], self._state["tau_v"]
+        if not ts or self.inner_delay == 0.0:
+            return np.asarray(tau_now, dtype=np.float64)
+        s = t - self.inner_delay
+        if s <= ts[0]:
+            return np.asarray(vs[0])
+        if s >= ts[-1]:
+            return np.asarray(vs[-1])
+        j = int(np.searchsorted(ts, s, side="right"))
+        a = (s - ts[j - 1]) / (ts[j] - ts[j - 1])
+        return (1.0 - a) * np.asarray(vs[j - 1]) + a * np.asarray(vs[j])
+
+    def cascade_field(self, rates: Any) -> Any:
+        r"""Wrap the cascade's nominal vector field ``rates(y, T, R_des, W) -> (dy, tau)`` with the disturbance.
+
+        Returns ``field(y, T, R_des, W, t, node) -> (dy, tau)``: ``dy`` with the
+        velocity rows of the disturbed body and the angular acceleration of the
+        delayed torque (:math:`\dot\omega` is affine in the torque, so the
+        delayed torque enters as :math:`J^{-1}(\tau_{applied} - \tau)`); ``tau`` is
+        the torque the law commands.  ``node=True`` records ``tau`` at ``t``
+        (the RK4 node) for the delay.  Call :meth:`cascade_start` first.
+        """
+        st = self._state
+        if "dD" not in st:
+            raise InvalidParameterError("cascade_field() needs cascade_start() first.")
+        dD, kT1, Ji = st["dD"], st["kT1"], st["Ji"]
+        delay = self.inner_delay > 0.0
+        windy = bool(np.any(st["wind_grid"]))
+
+        def field(y: FloatArray, T: float, Rd: Any, W: Any, t: float, node: bool = False) -> tuple[FloatArray, Any]:
+            dy, tau = rates(y, T, Rd, W)
+            if node and delay:
+                st["tau_t"].append(t)
+                st["tau_v"].append(list(tau))
+            dy = np.array(dy)
+            # thrust gain and drag mismatch on the body: -(k_T - 1) T R e3 - (D_t - D) v
+            dy[3] += -kT1 * T * y[8] - dD[0] * y[3]
+            dy[4] += -kT1 * T * y[11] - dD[1] * y[4]
+            dy[5] += -kT1 * T * y[14] - dD[2] * y[5]
+            if windy:
+                dy[3:6] += self._wind_at(t)
+            if delay:
+                dy[15:18] += Ji @ (self._delayed_torque(t, tau) - np.asarray(tau, dtype=np.float64))
+            return dy, tau
+
+        return field

@@ -1,15 +1,17 @@
 r"""The per-process pool of heavy scenario objects shared by sweep points (used by :mod:`mpccert.sweeps`).
 
 Building a point's scenario (:meth:`Scenario.updated`) validates it, and the
-validation builds the reference: ``sympy.lambdify`` of the position, its
+validation builds the reference (``sympy.lambdify`` of the position, its
 derivatives and the yaw, about 0.2 s for the paper's trajectory, more than a
-certificate costs.  A sweep over ``outer_loop.gamma`` does not change the
+certificate costs) and evaluates it with the attitude, body rate and torque
+on a grid over the run (0.1 to 0.25 s at h = 0.02).  A sweep over ``outer_loop.gamma`` does not change the
 reference, so every point rebuilt the same object (measured in issue 14:
 0.22 s of a 1.4 s closed-loop point, and 0.2 s per point in the client
 before any task was sent).
 
 The pool keeps each object under the scenario values it is built from
-(:data:`DEPENDS`); :meth:`ObjectPool.seed` hands them to a new scenario
+(:data:`DEPENDS`), and the mark that the grid check passed;
+:meth:`ObjectPool.seed` hands them to a new scenario
 *before* its validation (the ``prebuilt`` hook of
 :func:`~mpccert.scenario.parse_scenario`), so the validation runs on the same
 object the scenario would have built.  The objects are those
@@ -34,8 +36,15 @@ DEPENDS: dict[str, tuple[tuple[str, str | None], ...]] = {
     "polytope": (("outer_loop", "polytope"),),
     "margin": (("reference", None), ("vehicle", "g"), ("vehicle", "drag"), ("vehicle", "T_max"),
                ("outer_loop", "delta"), ("outer_loop", "h"), ("", "duration"), ("outer_loop", "horizon")),
+    # not an object: the mark that the validation's check of the reference on the run's grid passed
+    # (Scenario._validate); that check evaluates the reference and the vehicle on a grid set by
+    # duration, h and horizon, so it is the same for every point that leaves these alone
+    "reference_checked": (("reference", None), ("vehicle", None), ("", "duration"), ("outer_loop", "h"),
+                          ("outer_loop", "horizon")),
 }
 """Which scenario values (section, key; ``None``: the whole section) each pooled object is built from."""
+
+_BUILT_BY_METHOD = ("reference", "model", "polytope", "margin")
 
 
 def _canonical(obj: Any) -> str:
@@ -92,7 +101,7 @@ class ObjectPool:
         """Add ``scenario``'s built objects to the pool (``build``: build the missing ones first)."""
         for what in DEPENDS:
             if what not in scenario._cache:
-                if not build:
+                if not build or what not in _BUILT_BY_METHOD:
                     continue
                 getattr(scenario, what)()
             k = dep_key(scenario, what)

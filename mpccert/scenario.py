@@ -300,29 +300,34 @@ class Scenario:
                 f"have {nodes} expression nodes, times {n} sampling intervals = {n * nodes} (the cap is "
                 f"{MAX_MARGIN_WORK}). Simplify the expressions or shorten the run."
             )
-        grid = np.linspace(0.0, n * o["h"], min(4 * n + 1, MAX_GRID_POINTS))
-        try:
-            for k in range(5):
-                ref.derivative(k, grid)
-        except ExpressionError as exc:
-            raise ScenarioError(f"{self.source}: reference.position: {exc}") from exc
-        try:
-            for quantity in (ref.yaw, ref.yaw_rate, ref.yaw_acceleration):
-                quantity(grid)
-        except ExpressionError as exc:
-            raise ScenarioError(f"{self.source}: reference.yaw: {exc}") from exc
-        try:
-            with np.errstate(all="ignore"):
-                traj = ref.trajectory(grid, vehicle)
-        except MpcCertError as exc:
-            raise ScenarioError(f"{self.source}: reference: {exc}") from exc
-        bad = ~np.all(np.isfinite(traj.torque), axis=1) | ~np.all(np.isfinite(traj.angular_velocity), axis=1)
-        if np.any(bad):
-            t_bad = float(grid[int(np.argmax(bad))])
-            raise ScenarioError(
-                f"{self.source}: reference: the body rate or the torque of the reference is not finite at "
-                f"t = {t_bad!r}. Change reference.position or reference.yaw."
-            )
+        # "reference_checked": the grid check below passed for these values; a sweep's object pool
+        # (mpccert._sweep_pool) sets it for a scenario whose reference, vehicle, duration, h and
+        # horizon equal those of one it already validated, since the check depends on nothing else
+        if not self._cache.get("reference_checked"):
+            grid = np.linspace(0.0, n * o["h"], min(4 * n + 1, MAX_GRID_POINTS))
+            try:
+                for k in range(5):
+                    ref.derivative(k, grid)
+            except ExpressionError as exc:
+                raise ScenarioError(f"{self.source}: reference.position: {exc}") from exc
+            try:
+                for quantity in (ref.yaw, ref.yaw_rate, ref.yaw_acceleration):
+                    quantity(grid)
+            except ExpressionError as exc:
+                raise ScenarioError(f"{self.source}: reference.yaw: {exc}") from exc
+            try:
+                with np.errstate(all="ignore"):
+                    traj = ref.trajectory(grid, vehicle)
+            except MpcCertError as exc:
+                raise ScenarioError(f"{self.source}: reference: {exc}") from exc
+            bad = ~np.all(np.isfinite(traj.torque), axis=1) | ~np.all(np.isfinite(traj.angular_velocity), axis=1)
+            if np.any(bad):
+                t_bad = float(grid[int(np.argmax(bad))])
+                raise ScenarioError(
+                    f"{self.source}: reference: the body rate or the torque of the reference is not finite at "
+                    f"t = {t_bad!r}. Change reference.position or reference.yaw."
+                )
+            self._cache["reference_checked"] = True
         inner = self.values["inner_loop"]
         self._once(
             "gains",

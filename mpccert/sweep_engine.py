@@ -25,7 +25,7 @@ from ._sweep_disturbance import PlantDisturbance
 from ._sweep_pool import POOL
 from .scenario import Scenario, parse_scenario
 from .sweep_spec import Compute, SweepEngineError, SweepError, SweepPoint, SweepSpec, _parse_compute, parse_sweep
-from .sweep_store import ResultStore, write_csv
+from .sweep_store import ResultStore, parquet_available, write_csv, write_parquet
 
 __all__ = ["SweepResult", "evaluate_point", "run_sweep", "sweep", "local_cluster", "CONSTRAINT_TOL", "WORKER_ENV", "QUIET_CONFIG"]
 
@@ -172,8 +172,11 @@ def evaluate_point(base: Scenario, point: SweepPoint, compute: Compute) -> dict[
                 try:
                     from .cascade import simulate_cascade
 
-                    cres = simulate_cascade(scenario, controller=name, backend=compute.backend)
+                    kw = {"disturbance": dist} if dist is not None else {}
+                    cres = simulate_cascade(scenario, controller=name, backend=compute.backend, **kw)
                     rec.update(_closed_loop_metrics(cres, f"{pre}cascade.", T_max, delta))
+                    rec[f"{pre}cascade.violated_certified"] = bool(
+                        ccert.holds and not rec[f"{pre}cascade.constraints_kept"])
                 except Exception as exc:
                     rec[f"{pre}cascade.error"] = _err(exc)
                     errors.append((f"{name} cascade", exc))
@@ -285,7 +288,7 @@ def run_sweep(
     resume: bool = True,
     progress: Callable[[int, int, float], None] | None = None,
 ) -> SweepResult:
-    """Run a sweep; results go to ``out/results.sqlite`` and ``out/results.csv`` as they arrive.
+    """Run a sweep; results go to ``out/results.sqlite`` as they arrive, then ``results.csv`` (and ``results.parquet`` with pyarrow).
 
     Parameters
     ----------
@@ -373,6 +376,8 @@ def run_sweep(
                      "error", "wall_s"]
             try:
                 write_csv(recs, out / "results.csv", first=first)  # type: ignore[operator]
+                if parquet_available():
+                    write_parquet(recs, out / "results.parquet", first=first)  # type: ignore[operator]
             finally:
                 store.close()
     if store is not None:

@@ -330,7 +330,8 @@ def _disturbance_kwargs(table: Mapping[str, Any], where: str) -> dict[str, Any]:
             wind[i] = table[f"wind_{ax}"]
     if any(f"wind{s}" in table for s in ("", "_x", "_y", "_z")):
         out["wind"] = [_num(f"{where}disturbance.wind", v) for v in wind]
-    for k in ("gust_std", "gust_tau", "drag_factor", "thrust_gain", "position_noise", "velocity_noise", "substeps", "seed"):
+    for k in ("gust_std", "gust_tau", "drag_factor", "thrust_gain", "position_noise", "velocity_noise", "substeps", "seed",
+              "inner_delay"):
         if k in table:
             out[k] = table[k]
     try:
@@ -583,9 +584,11 @@ def parse_sweep(data: Mapping[str, Any], *, base_dir: str | Path | None = None, 
     spec = SweepSpec(scenario, tuple(axes), combine, compute, dict(dist), source)
     if spec.disturbed and not compute.closed_loop:
         raise SweepError(f"{where}a disturbance acts on closed loops: give compute.closed_loop (e.g. [\"c-mpc\"]).")
-    if spec.disturbed and compute.cascade:
+    delayed = "inner_delay" in dist or "disturbance.inner_delay" in spec.keys
+    if delayed and not compute.cascade:
         raise SweepError(
-            f"{where}disturbances are applied to the outer-loop simulation only; set compute.cascade = false."
+            f"{where}disturbance.inner_delay delays the attitude loop, which only the cascade has: "
+            f"set compute.cascade = true (or drop inner_delay)."
         )
     return spec
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from .sweep_spec import SweepError
 
-__all__ = ["ResultStore", "write_csv"]
+__all__ = ["ResultStore", "write_csv", "write_parquet", "parquet_available"]
 
 
 # ---------------------------------------------------------------- storage
@@ -139,4 +139,49 @@ def write_csv(records: Sequence[Mapping[str, Any]], path: str | Path, first: Seq
         w.writerow(cols)
         for rec in records:
             w.writerow(["" if rec.get(c) is None else _sql_value(rec.get(c)) for c in cols])
+    return p
+
+
+def parquet_available() -> bool:
+    """Whether :func:`write_parquet` can run (``pyarrow`` is importable)."""
+    try:
+        import pyarrow  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def write_parquet(records: Sequence[Mapping[str, Any]], path: str | Path, first: Sequence[str] = ()) -> Path:
+    """Write records as Parquet (needs ``pyarrow``; mpccert does not depend on it).
+
+    The columns are those of :func:`write_csv`, in the same order; lists and
+    tables are stored as JSON text (as in the database), missing values as
+    nulls.  :func:`run_sweep` writes ``results.parquet`` beside
+    ``results.csv`` when :func:`parquet_available`.
+
+    Raises
+    ------
+    ImportError
+        Without pyarrow, saying how to install it.
+    """
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ImportError("Parquet export needs pyarrow: python -m pip install pyarrow") from None
+    cols: list[str] = list(first)
+    for rec in records:
+        for k in rec:
+            if k not in cols:
+                cols.append(k)
+    data = {c: [_sql_value(rec.get(c)) for rec in records] for c in cols}
+    arrays = {}
+    for c, vals in data.items():
+        try:
+            arrays[c] = pa.array(vals)
+        except (pa.ArrowInvalid, pa.ArrowTypeError):  # a column of mixed kinds (e.g. numbers and text)
+            arrays[c] = pa.array([None if v is None else str(v) for v in vals], type=pa.string())
+    p = Path(path)
+    pq.write_table(pa.table(arrays), p)
     return p

@@ -51,7 +51,7 @@ from .sweep_spec import (
     make_axis,
     parse_sweep,
 )
-from .sweep_store import ResultStore, write_csv
+from .sweep_store import ResultStore, parquet_available, write_csv, write_parquet
 
 __all__ = [
     "SweepError",
@@ -72,6 +72,8 @@ __all__ = [
     "local_cluster",
     "sweep",
     "write_csv",
+    "write_parquet",
+    "parquet_available",
     "write_sweep_plots",
     "sweep_summary_markdown",
     "DISTURBANCE_KEYS",

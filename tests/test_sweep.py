@@ -488,16 +488,22 @@ def test_cascade_columns(base):
 
 
 # ------------------------------------------------------------------ the sweep section of mpccert report
-def test_report_sweep_section(tmp_path, base, base_file, capsys):
+def test_report_sweep_section(tmp_path, base, base_file, capsys, monkeypatch):
+    import mpccert.report
     from mpccert import write_report
 
     sdir = tmp_path / "sw"
     axes = {"outer_loop.gamma": {"grid": [0.1, 0.2, 0.3]}}
     res = sweep_api(base, axes, compute={"closed_loop": ["c-mpc"]}, engine="serial", out=sdir)
+    # the certificate sections are tests/test_report.py's business (and cost seconds of figures): here the
+    # report's own blocks are a stub, and the sweep section must follow them in both renderings
+    stub = [mpccert.report._Heading("Stub section")]
+    monkeypatch.setattr(mpccert.report, "build_blocks", lambda *a, **k: (list(stub), [], True))
     rep = write_report(base, tmp_path / "rep", simulate=False, sweep=sdir)
     md = rep.markdown.read_text(encoding="utf-8")
     html = rep.html.read_text(encoding="utf-8")
-    assert "## Sweep: sweep()" in md and "Points stored: 3 of 3" in md
+    assert md.index("## Stub section") < md.index("## Sweep: sweep()") and "Points stored: 3 of 3" in md
+    assert "Sweep: sweep()" in html and "Points stored: 3 of 3" in html
     holds = sum(1 for r in res if r["holds"])
     assert 0 < holds < 3 and f"Certificate holds at {holds} of 3 points" in md
     assert f"points that raised: {len(res.errors)}." in md
@@ -509,9 +515,51 @@ def test_report_sweep_section(tmp_path, base, base_file, capsys):
     # a partial sweep says so: drop a row from the database
     with sqlite3.connect(sdir / "results.sqlite") as db:
         db.execute("DELETE FROM points WHERE point_id = (SELECT point_id FROM points LIMIT 1)")
-    md = write_report(base, tmp_path / "rep2", simulate=False, sweep=sdir).markdown.read_text(encoding="utf-8")
-    assert "Points stored: 2 of 3 (the sweep is incomplete" in md
+    from mpccert._sweep_report import sweep_blocks
+
+    (tmp_path / "rep2").mkdir()
+    blocks, _ = sweep_blocks(sdir, tmp_path / "rep2")
+    assert any("Points stored: 2 of 3 (the sweep is incomplete" in getattr(b, "text", "") for b in blocks)
     # the CLI refuses a directory without results before any work, naming the option
     assert main(["report", str(base_file), "--out", str(tmp_path / "rep3"), "--sweep", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "--sweep" in err and "results.sqlite" in err and not (tmp_path / "rep3").exists()
+
+
+def test_object_pool_reuses_only_what_the_point_leaves_unchanged(base):
+    from mpccert.sweeps import ObjectPool
+
+    pool = ObjectPool()
+    a = pool.updated(base, {"outer_loop.gamma": 0.12})
+    assert pool.hits == 0 and pool.builds == 4  # reference, model, polytope and the grid check
+    b = pool.updated(base, {"outer_loop.gamma": 0.15})
+    # the reference, the polytope and the grid check are shared; the model depends on gamma
+    assert b.reference() is a.reference() and b.polytope() is a.polytope() and b.model() is not a.model()
+    assert pool.hits == 3 and b._cache["reference_checked"]
+    c = pool.updated(base, {"outer_loop.h": 0.1, "outer_loop.gamma": 0.2})
+    assert c.reference() is a.reference() and pool.hits == 5  # a new h: a new model and a new grid check
+    # the pooled scenario is the scenario: same values, same certificate
+    direct = base.updated({"outer_loop.gamma": 0.15})
+    assert b.to_dict() == direct.to_dict()
+    assert b.certify().rho_star == direct.certify().rho_star and b.certify().holds == direct.certify().holds
+    # a reference the validation rejects is never pooled: every point with it is rejected again
+    bad = {"reference.yaw": "sqrt(t - 0.5)"}
+    for _ in range(2):
+        with pytest.raises(Exception, match="reference.yaw"):
+            pool.updated(base, bad)
+
+
+def test_parquet_export_only_with_pyarrow(tmp_path, base):
+    from mpccert.sweeps import parquet_available, write_parquet
+
+    res = sweep_api(base, {"outer_loop.gamma": [0.1, 0.2]}, engine="serial", out=tmp_path)
+    if not parquet_available():
+        assert not (tmp_path / "results.parquet").exists()
+        with pytest.raises(ImportError, match="pip install pyarrow"):
+            write_parquet(res.records, tmp_path / "x.parquet")
+        pytest.skip("pyarrow is not installed: no Parquet file is written (checked), and write_parquet says why")
+    import pyarrow.parquet as pq  # pragma: no cover - pyarrow is optional
+
+    table = pq.read_table(tmp_path / "results.parquet")
+    assert table.num_rows == 2 and table.column("outer_loop.gamma").to_pylist() == [0.1, 0.2]
+    assert table.column("holds").to_pylist() == [r["holds"] for r in res]

@@ -932,6 +932,7 @@ def run_cascade(
     max_turn: float = DEFAULT_MAX_TURN,
     max_refinement: int = DEFAULT_MAX_REFINEMENT,
     controller: str = "",
+    disturbance: Any = None,
 ) -> CascadeResult:
     r"""Simulate the cascade with a compiled MPC (the low-level tier of :func:`simulate_cascade`).
 
@@ -966,6 +967,11 @@ def run_cascade(
         :attr:`CascadeResult.unresolved_intervals`.
     controller : str, optional
         A label.
+    disturbance : PlantDisturbance, optional
+        A disturbed plant (:class:`mpccert.sweeps.PlantDisturbance`: wind,
+        gusts, drag and thrust-gain mismatch on the body, a delayed attitude
+        torque, measurement noise); the controllers keep the nominal model.
+        Default: the nominal plant.
 
     Returns
     -------
@@ -1012,6 +1018,12 @@ def run_cascade(
     t_half = np.arange(2 * M * K + 1) * (0.5 * dt)
     traj = reference.trajectory(t_half, vehicle)
     rates = _Rates(vehicle, gains)
+    if disturbance is not None:  # the sweep's robustness hook (mpccert._sweep_disturbance)
+        disturbance.cascade_start(vehicle, K, h)
+        field = disturbance.cascade_field(rates)
+    else:
+        def field(y: FloatArray, T: float, Rd: Any, W: Any, t: float, node: bool = False) -> Any:
+            return rates(y, T, Rd, W)
 
     b = initial.body
     y = np.concatenate([b.p, b.v, b.R.ravel(), b.omega])
@@ -1051,7 +1063,7 @@ def run_cascade(
         x[VELOCITY] = traj.velocity[i] - y[3:6]
         x[ACCELERATION] = a_d
         x[FILTER] = eta
-        return x
+        return x if disturbance is None else disturbance.measure(k, x)
 
     for k in range(K):
         xs[k] = measured(k, y)
@@ -1089,11 +1101,12 @@ def run_cascade(
         for j in range(Mk):
             i = 2 * j
             ys_k[j] = y
-            k1, tau = rates(y, T_i[i], Rdes_i[i], W_i[i])
+            tj = k * h + j * dtk
+            k1, tau = field(y, T_i[i], Rdes_i[i], W_i[i], tj, True)
             taus_k[j] = tau
-            k2, _ = rates(y + half_dt * k1, T_i[i + 1], Rdes_i[i + 1], W_i[i + 1])
-            k3, _ = rates(y + half_dt * k2, T_i[i + 1], Rdes_i[i + 1], W_i[i + 1])
-            k4, _ = rates(y + dtk * k3, T_i[i + 2], Rdes_i[i + 2], W_i[i + 2])
+            k2, _ = field(y + half_dt * k1, T_i[i + 1], Rdes_i[i + 1], W_i[i + 1], tj + half_dt)
+            k3, _ = field(y + half_dt * k2, T_i[i + 1], Rdes_i[i + 1], W_i[i + 1], tj + half_dt)
+            k4, _ = field(y + dtk * k3, T_i[i + 2], Rdes_i[i + 2], W_i[i + 2], tj + dtk)
             y = y + sixth_dt * (k1 + 2.0 * (k2 + k3) + k4)
             _project(y)
         nodes = slice(0, 2 * Mk, 2)
@@ -1183,6 +1196,7 @@ def simulate_cascade(
     gains: AttitudeGains | None = None,
     backend: str = "fast",
     solver_settings: Any = None,
+    disturbance: Any = None,
 ) -> CascadeResult:
     r"""Simulate the full cascade of a scenario under one of the paper's controllers.
 
@@ -1211,6 +1225,8 @@ def simulate_cascade(
         MPC back end.
     solver_settings : mapping, optional
         Passed to :class:`~mpccert.mpc.TrackingMPC`.
+    disturbance : PlantDisturbance, optional
+        A disturbed plant for robustness runs (see :func:`run_cascade`).
 
     Returns
     -------
@@ -1250,7 +1266,7 @@ def simulate_cascade(
     mpc = TrackingMPC(controller_certificate(scenario, controller), backend=backend, solver_settings=solver_settings)  # type: ignore[arg-type]
     return run_cascade(
         mpc, reference, margin, vehicle, initial, gains=gains, steps=steps, substeps=M, max_turn=max_turn,
-        controller=controller,
+        controller=controller, disturbance=disturbance,
     )
 
 

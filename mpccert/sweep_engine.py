@@ -83,7 +83,8 @@ CONSTRAINT_TOL = 1e-6
 """Slack [m/s^2] on the constraints of ``constraints_kept`` (as :meth:`SimulationResult.checks`)."""
 
 
-def _closed_loop_metrics(result: Any, prefix: str, T_max: float, delta: float) -> dict[str, Any]:
+def _closed_loop_metrics(result: Any, prefix: str, T_max: float, delta: float,
+                         thrust_gain: float = 1.0) -> dict[str, Any]:
     r"""Figures of an outer-loop or cascade run.
 
     ``constraints_kept``: the physical constraints, the thrust band
@@ -94,13 +95,15 @@ def _closed_loop_metrics(result: Any, prefix: str, T_max: float, delta: float) -
     solver meets it only to a few 1e-6 m/s^2 (docs/paper-notes.md, note 42).
     """
     tol = CONSTRAINT_TOL
-    kept = (result.min_thrust >= delta - tol and result.max_thrust <= T_max + tol
-            and result.min_ball_margin >= -tol)
+    # the plant's thrust: a cascade reports the commanded thrust, which a thrust-gain mismatch scales
+    # (the disturbed outer loop already reports the plant's)
+    T_lo, T_hi = thrust_gain * result.min_thrust, thrust_gain * result.max_thrust
+    kept = (T_lo >= delta - tol and T_hi <= T_max + tol and result.min_ball_margin >= -tol)
     rec = {
         f"{prefix}rmse_x": float(result.rmse[0]), f"{prefix}rmse_y": float(result.rmse[1]),
         f"{prefix}rmse_z": float(result.rmse[2]), f"{prefix}rmse_combined": result.rmse_combined,
         f"{prefix}min_ball_margin": result.min_ball_margin, f"{prefix}min_polytope_margin": result.min_polytope_margin,
-        f"{prefix}min_thrust": result.min_thrust, f"{prefix}max_thrust": result.max_thrust,
+        f"{prefix}min_thrust": T_lo, f"{prefix}max_thrust": T_hi,
         f"{prefix}fallbacks": int(result.fallbacks), f"{prefix}inaccurate": int(result.inaccurate),
         f"{prefix}constraints_kept": bool(kept), f"{prefix}polytope_kept": bool(result.min_polytope_margin >= -tol),
         f"{prefix}checks_hold": bool(all(c.holds for c in result.checks())),
@@ -174,7 +177,8 @@ def evaluate_point(base: Scenario, point: SweepPoint, compute: Compute) -> dict[
 
                     kw = {"disturbance": dist} if dist is not None else {}
                     cres = simulate_cascade(scenario, controller=name, backend=compute.backend, **kw)
-                    rec.update(_closed_loop_metrics(cres, f"{pre}cascade.", T_max, delta))
+                    rec.update(_closed_loop_metrics(cres, f"{pre}cascade.", T_max, delta,
+                                                    dist.thrust_gain if dist is not None else 1.0))
                     rec[f"{pre}cascade.violated_certified"] = bool(
                         ccert.holds and not rec[f"{pre}cascade.constraints_kept"])
                 except Exception as exc:

@@ -563,3 +563,83 @@ def test_parquet_export_only_with_pyarrow(tmp_path, base):
     table = pq.read_table(tmp_path / "results.parquet")
     assert table.num_rows == 2 and table.column("outer_loop.gamma").to_pylist() == [0.1, 0.2]
     assert table.column("holds").to_pylist() == [r["holds"] for r in res]
+
+
+# ------------------------------------------------------------------ the cascade under disturbance
+def test_cascade_field_applies_the_disturbance_to_the_body(base):
+    vehicle = base.vehicle()
+    d = PlantDisturbance(wind=(1.0, -0.5, 0.25), thrust_gain=1.1, drag_factor=2.0, inner_delay=0.01)
+    d.cascade_start(vehicle, 10, 0.05)
+
+    def rates(y, T, Rd, W):  # a stand-in nominal field: zero rates, a torque that reads the state
+        return np.zeros(18), [y[15], 0.0, 0.0]
+
+    field = d.cascade_field(rates)
+    y = np.zeros(18)
+    y[3:6] = [0.3, -0.2, 0.1]
+    y[6:15] = np.eye(3).ravel()
+    for t, w in ((0.0, 1.0), (0.01, 2.0)):
+        y[15] = w
+        field(y, 20.0, None, None, t, True)  # RK4 nodes: the commanded torques are recorded
+    y[15] = 3.0
+    dy, tau = field(y, 20.0, None, None, 0.015)
+    assert tau == [3.0, 0.0, 0.0]  # what the law commands now
+    # the body gets the torque of t - 0.01 = 0.005, halfway between the nodes: 1.5
+    assert np.allclose(dy[15:18], np.asarray(vehicle.J_inv) @ np.array([1.5 - 3.0, 0.0, 0.0]), rtol=1e-12)
+    # v' gains -(k_T - 1) T R e3 - (D_t - D) v + w
+    expect = -0.1 * 20.0 * np.array([0.0, 0.0, 1.0]) - np.asarray(vehicle.drag) * y[3:6] + [1.0, -0.5, 0.25]
+    assert np.allclose(dy[3:6], expect, rtol=1e-12, atol=1e-15)
+    assert np.all(dy[:3] == 0) and np.all(dy[6:15] == 0)
+
+
+def test_cascade_with_a_nominal_disturbance_is_the_nominal_cascade(base):
+    from mpccert.cascade import simulate_cascade
+
+    nominal = simulate_cascade(base, controller="d-mpc", duration=0.5)
+    same = simulate_cascade(base, controller="d-mpc", duration=0.5, disturbance=PlantDisturbance())
+    assert np.array_equal(nominal.p, same.p) and np.array_equal(nominal.thrust, same.thrust)
+    windy = simulate_cascade(base, controller="d-mpc", duration=0.5,
+                             disturbance=PlantDisturbance(wind=(3.0, 0.0, 0.0), inner_delay=0.004))
+    # a constant push along +x: the vehicle ends up further along +x than the nominal one
+    assert windy.p[-1, 0] > nominal.p[-1, 0] + 1e-3
+
+
+def test_inner_delay_needs_the_cascade():
+    with pytest.raises(SweepError, match="inner_delay .*compute.cascade = true"):
+        parse_sweep({"base": "paper", "disturbance": {"inner_delay": 0.01},
+                     "compute": {"closed_loop": ["c-mpc"]}}, source="t.toml")
+    with pytest.raises(SweepError, match="inner_delay must be a number >= 0"):
+        parse_sweep({"base": "paper", "axes": {"disturbance.inner_delay": {"grid": [-0.01]}},
+                     "compute": {"closed_loop": ["c-mpc"], "cascade": True}}, source="t.toml").points()
+    spec = parse_sweep({"base": "paper", "axes": {"disturbance.inner_delay": {"grid": [0.0, 0.01]}},
+                        "compute": {"closed_loop": ["c-mpc"], "cascade": True}}, source="t.toml")
+    assert spec.disturbed and [p.disturbance["inner_delay"] for p in spec.points()] == [0.0, 0.01]
+
+
+@pytest.mark.slow
+def test_disturbed_cascade_points(base):
+    res = sweep_api(base, {"disturbance.thrust_gain": [1.0, 1.12]},
+                    compute={"certificate": False, "closed_loop": ["d-mpc"], "cascade": True},
+                    disturbance={"wind": [0.5, 0.0, 0.0], "inner_delay": 0.004}, engine="serial")
+    a, b = res.records
+    assert a["error"] is None and b["error"] is None
+    # the plant's thrust is reported (k_T times the commanded; the feedback lowers the command a little)
+    assert b["d-mpc.cascade.max_thrust"] > a["d-mpc.cascade.max_thrust"]
+    assert b["d-mpc.cascade.violated_certified"] == (
+        b["d-mpc.certified"] and not b["d-mpc.cascade.constraints_kept"])
+    assert a["d-mpc.cascade.rmse_combined"] != a["d-mpc.rmse_combined"]
+
+
+def test_cascade_metrics_report_the_plants_thrust():
+    from types import SimpleNamespace
+
+    from mpccert.sweep_engine import _closed_loop_metrics
+
+    run = SimpleNamespace(rmse=np.array([1.0, 2.0, 3.0]), rmse_combined=3.7, min_ball_margin=0.1,
+                          min_polytope_margin=0.1, min_thrust=10.0, max_thrust=44.0, fallbacks=0, inaccurate=0,
+                          checks=lambda: [], wall_s=1.0)
+    nominal = _closed_loop_metrics(run, "c.", T_max=45.2, delta=1.0)
+    assert nominal["c.max_thrust"] == 44.0 and nominal["c.constraints_kept"]
+    gained = _closed_loop_metrics(run, "c.", T_max=45.2, delta=1.0, thrust_gain=1.05)
+    assert gained["c.max_thrust"] == pytest.approx(46.2) and gained["c.min_thrust"] == pytest.approx(10.5)
+    assert not gained["c.constraints_kept"]  # 46.2 > T_max

@@ -473,6 +473,9 @@ def test_examples_are_valid_sweep_files():
     assert set(hg.keys) == {"outer_loop.h", "outer_loop.gamma"} and hg.base.name == "paper"
     rb = load_sweep(ROOT / "examples" / "robustness.toml")
     assert rb.disturbed and set(rb.compute.closed_loop) == {"c-mpc", "d-mpc"}
+    cr = load_sweep(ROOT / "examples" / "sweep_cascade_robustness.toml")
+    assert cr.disturbed and cr.compute.cascade and len(cr.points()) == 16
+    assert all(0.0 <= p.disturbance["inner_delay"] <= 0.008 for p in cr.points())
 
 
 @pytest.mark.slow

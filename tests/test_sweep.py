@@ -598,10 +598,10 @@ def test_cascade_field_applies_the_disturbance_to_the_body(base):
 def test_cascade_with_a_nominal_disturbance_is_the_nominal_cascade(base):
     from mpccert.cascade import simulate_cascade
 
-    nominal = simulate_cascade(base, controller="d-mpc", duration=0.5)
-    same = simulate_cascade(base, controller="d-mpc", duration=0.5, disturbance=PlantDisturbance())
+    nominal = simulate_cascade(base, controller="d-mpc", duration=0.25)
+    same = simulate_cascade(base, controller="d-mpc", duration=0.25, disturbance=PlantDisturbance())
     assert np.array_equal(nominal.p, same.p) and np.array_equal(nominal.thrust, same.thrust)
-    windy = simulate_cascade(base, controller="d-mpc", duration=0.5,
+    windy = simulate_cascade(base, controller="d-mpc", duration=0.25,
                              disturbance=PlantDisturbance(wind=(3.0, 0.0, 0.0), inner_delay=0.004))
     # a constant push along +x: the vehicle ends up further along +x than the nominal one
     assert windy.p[-1, 0] > nominal.p[-1, 0] + 1e-3

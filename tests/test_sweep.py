@@ -171,8 +171,9 @@ def test_zip_and_product():
         ({"base": "paper", "disturbance": {"wind_x": 1.0}}, "closed_loop"),
         ({"base": "paper", "disturbance": {"windx": 1.0}, "compute": {"closed_loop": ["c-mpc"]}}, "windx"),
         ({"base": "paper", "disturbance": {"thrust_gain": -1.0}, "compute": {"closed_loop": ["c-mpc"]}}, "thrust_gain"),
-        ({"base": "paper", "disturbance": {"wind_x": 1.0}, "compute": {"closed_loop": ["c-mpc"], "cascade": True}},
-         "outer-loop"),
+        # a disturbed cascade is allowed (issue 14); a delay of the inner loop needs the cascade
+        ({"base": "paper", "disturbance": {"inner_delay": 0.01}, "compute": {"closed_loop": ["c-mpc"]}},
+         "inner_delay .*only the cascade"),
         ({"base": "paper", "axes": {"disturbance.gust": {"grid": [1.0]}}}, "disturbance.gust"),
         ({"base": "paper", "axes": {'label.a"b': {"grid": [1.0]}}}, "label axis needs a name"),
     ],

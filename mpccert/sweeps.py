@@ -36,6 +36,7 @@ disturbed plant), ``_sweep_plot`` (maps and summaries) and
 from __future__ import annotations
 
 from ._sweep_disturbance import DISTURBANCE_KEYS, PlantDisturbance
+from .errors import SweepEngineError, SweepError  # noqa: F401 - importable here too; documented in mpccert.errors
 from ._sweep_plot import sweep_summary_markdown, write_sweep_plots
 from ._sweep_pool import POOL, ObjectPool
 from .sweep_engine import CONSTRAINT_TOL, WORKER_ENV, SweepResult, evaluate_point, local_cluster, run_sweep, sweep
@@ -43,8 +44,6 @@ from .sweep_spec import (
     CONTROLLER_NAMES,
     Axis,
     Compute,
-    SweepEngineError,
-    SweepError,
     SweepPoint,
     SweepSpec,
     load_sweep,
@@ -54,8 +53,6 @@ from .sweep_spec import (
 from .sweep_store import ResultStore, parquet_available, write_csv, write_parquet
 
 __all__ = [
-    "SweepError",
-    "SweepEngineError",
     "Axis",
     "Compute",
     "SweepSpec",

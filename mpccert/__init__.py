@@ -45,6 +45,7 @@ from .rigorous import RigorousProof
 from .scenario import Scenario, load_scenario, paper_scenario
 from .simulate import SimulationResult, simulate_outer_loop
 from .sweeps import PlantDisturbance, SweepResult, load_sweep, sweep
+from .trajectories import PolynomialReference
 
 __version__ = "0.1.0"
 
@@ -68,6 +69,7 @@ __all__ = [
     "InitialCondition",
     "OuterLoopModel",
     "PlantDisturbance",
+    "PolynomialReference",
     "Polytope",
     "QuadrotorParameters",
     "Scenario",

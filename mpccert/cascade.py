@@ -52,7 +52,7 @@ from .inner_loop import (
     inner_loop_setpoint,
 )
 from .layout import ACCELERATION, FILTER, POSITION, STATE_DIM, VELOCITY
-from .mpc import CONTROLLERS, TrackingMPC
+from .mpc import ALL_CONTROLLERS, TrackingMPC
 from .plots import plot_cascade
 from .quadrotor import QuadrotorParameters, RigidBodyState
 from .reference import ReferenceTrajectory
@@ -437,7 +437,6 @@ def run_cascade(
     cert = mpc.certificate
     model = cert.model
     h, gamma = model.h, model.gamma
-    F = cert.polytope.rows
     dt = h / M
     t_start = time.perf_counter()
 
@@ -456,7 +455,7 @@ def run_cascade(
     y = np.concatenate([b.p, b.v, b.R.ravel(), b.omega])
     a_d, eta = initial.a_d.copy(), initial.eta.copy()
     rho0 = float(cert.rho_k[0])
-    initial_ok = bool(np.max(np.abs(F @ a_d)) <= rho0 and np.max(np.abs(F @ eta)) <= rho0)
+    initial_ok = bool(float(cert.polytope.gauge(a_d)) <= rho0 and float(cert.polytope.gauge(eta)) <= rho0)
 
     n_sub = np.empty(K, dtype=np.int64)
     unresolved = 0
@@ -612,8 +611,8 @@ def simulate_cascade(
         E.g. :func:`~mpccert.scenario.paper_scenario`; supplies the reference,
         the vehicle (:meth:`Scenario.vehicle`), the thrust margin, the
         certificate and the ``[inner_loop]`` and ``[simulation]`` settings.
-    controller : {"c-mpc", "d-mpc", "baseline"}, optional
-        Default ``"c-mpc"`` (see :data:`~mpccert.mpc.CONTROLLERS`).
+    controller : {"c-mpc", "d-mpc", "baseline", "ball-mpc"}, optional
+        Default ``"c-mpc"`` (see :data:`~mpccert.mpc.ALL_CONTROLLERS`).
     x_initial : InitialCondition, optional
         Default :meth:`InitialCondition.from_scenario` (at rest at the world
         origin, level, heading :math:`\bar\psi(0)`, :math:`a_d = \eta = 0`
@@ -646,8 +645,8 @@ def simulate_cascade(
     >>> r.min_thrust >= 0 and r.max_thrust <= r.vehicle.T_max           # doctest: +SKIP
     True
     """
-    if controller not in CONTROLLERS:
-        raise InvalidParameterError(f"controller must be one of {sorted(CONTROLLERS)}; got {controller!r}.")
+    if controller not in ALL_CONTROLLERS:
+        raise InvalidParameterError(f"controller must be one of {sorted(ALL_CONTROLLERS)}; got {controller!r}.")
     vehicle = scenario.vehicle()
     reference = scenario.reference()
     margin = scenario.margin()

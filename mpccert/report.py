@@ -85,6 +85,31 @@ def _fmt(x: float) -> str:
     return "undefined" if not math.isfinite(x) else f"{x:.6g}"
 
 
+def _set_sentence(cert: Any) -> str:
+    """The sentence of the polytope section: facets and rows (or the ball's cones), the cube and u_max."""
+    from .ball import is_ball
+
+    U = cert.polytope
+    shape = ("the exact ball ‖a_d‖ ≤ ρ: no facets, three second-order cones per prediction step"
+             if is_ball(U) else f"{U.facets} facets, {U.rows_per_set} two-sided rows per set")
+    return (f"{U.name}: {shape}; largest inscribed axis-aligned cube of half-width {cert.cube_halfwidth:.4f} at "
+            f"unit circumradius (dimensionless), so u_max = ρ* × {cert.cube_halfwidth:.4f} = {cert.u_max:.4g} m/s².")
+
+
+def _limit_table(cert: Any) -> Any:
+    """The scenario's set, the cube, the dodecahedron and the ball as the limit row (u_max from the certificate's ρ*)."""
+    from .study import polytope_tradeoff
+
+    names = list(dict.fromkeys([cert.polytope.name, "cube", "dodecahedron", "ball"]))
+    sets = [cert.polytope if n == cert.polytope.name else n for n in names]
+    rows = polytope_tradeoff(sets, rho_star=cert.rho_star) if cert.rho_star > 0 else polytope_tradeoff(sets)
+    return _Table(
+        ("set", "rows / step", "cones / step", "volume fraction", "inradius", "cube half-width", "u_max [m/s²]"),
+        tuple((r.name, str(r.rows), str(r.cones), f"{r.volume_fraction:.4f}", f"{r.inradius:.4f}",
+               f"{r.cube_halfwidth:.4f}", "n/a" if r.u_max is None else f"{r.u_max:.4f}") for r in rows),
+    )
+
+
 def _plot_hgamma(cert: Any, path: Path) -> None:
     hg = cert.hgamma
     h = cert.model.h
@@ -208,18 +233,21 @@ def build_blocks(
               f"(dimensionless), {len(hg.violations)} violation(s)."),
         _Figure("hgamma.png", "ρ(k+1)/ρ(k) over the run and the horizon, against the bound; the worst k is marked."),
         _Heading("The constraint polytope"),
-        _Para(f"{cert.polytope.name}: {cert.polytope.facets} facets, {cert.polytope.rows_per_set} two-sided rows per set; "
-              f"largest inscribed axis-aligned cube of half-width {cert.cube_halfwidth:.4f} at unit circumradius "
-              f"(dimensionless), so u_max = ρ* × {cert.cube_halfwidth:.4f} = {cert.u_max:.4g} m/s²."),
+        _Para(_set_sentence(cert)),
         _Figure("polytope.png", "The polytope in its circumscribed sphere with the saturation cube of Theorem 3."),
+        _Para(f"The scenario's set against the paper's and its limit, the exact ball ‖a_d‖ ≤ ρ ({cite('TV cons coupled')} "
+              "itself; its certificate is the dodecahedron's, docs/polytopes.md); u_max in m/s², the other columns "
+              "dimensionless:"),
+        _limit_table(cert),
     ]
+    blocks += _reference_blocks(scenario, margin, out_dir, figures)
     if simulate and cert.rho_star > 0:
         tick("simulation")
-        from .mpc import CONTROLLERS
+        from .mpc import ALL_CONTROLLERS
         from .plots import plot_outer_loop
         from .simulate import initial_error_at_rest
 
-        results = [scenario.simulate(name) for name in CONTROLLERS]
+        results = [scenario.simulate(name) for name in ALL_CONTROLLERS]  # the paper's three, then the exact ball
         x0 = results[0].x[0]
         start = ("From rest at the world origin" if np.array_equal(x0, initial_error_at_rest(scenario.reference()))
                  else "From the scenario's [simulation] initial condition, filter at rest")
@@ -418,3 +446,43 @@ def write_report(
     md_path.write_text(_md(blocks), encoding="utf-8")
     html_path.write_text(_html(blocks, f"mpccert report: {scenario.name}"), encoding="utf-8")
     return Report(md_path, html_path, tuple(figures), holds)
+
+
+def _reference_blocks(scenario: Any, margin: Any, out_dir: Path, figures: list[Path]) -> list[Block]:
+    """The reference section: the path in 3-D with its waypoints or knots, and where ρ is smallest.
+
+    For a piecewise polynomial reference (kinds ``polynomial``, ``waypoints``, ``samples``) it also
+    says what the reference is (segments, degree, span, what it does after its end, the spline fit).
+    """
+    from ._plot_reference import plot_reference_3d, rho_minimum
+    from .scenario import reference_note
+
+    ref = scenario.reference()
+    plot_reference_3d(ref, margin, out_dir / "reference_3d.png")
+    figures.append(out_dir / "reference_3d.png")
+    j, t_min, rho_min = rho_minimum(margin)
+    T = float(ref.thrust([t_min])[0])
+    side = ("the thrust is close to T_max" if margin.T_max - T < T - margin.delta
+            else "the thrust is close to the lower margin δ")
+    speed = float(np.linalg.norm(ref.velocity([t_min])[0]))
+    acc = float(np.linalg.norm(ref.acceleration([t_min])[0]))
+    where = f"ρ is smallest, {rho_min:.4g} m/s², at t = {t_min:.4g} s (interval k = {j})"
+    knots = getattr(ref, "knots", None)
+    if knots is not None:
+        seg = int(np.clip(np.searchsorted(knots, t_min % ref.end_time if ref.periodic else t_min, side="right") - 1,
+                          0, ref.segments - 1))
+        where += f", in segment {seg} ({knots[seg]:g} to {knots[seg + 1]:g} s)" if t_min <= ref.end_time or ref.periodic \
+            else ", while holding the final point"
+    where += (f": T̄ = {T:.4g} m/s², so {side} (T_max = {margin.T_max:g}, δ = {margin.delta:g}); "
+              f"speed {speed:.3g} m/s, acceleration {acc:.3g} m/s².")
+    note = reference_note(scenario)
+    blocks: list[Block] = [_Heading("The reference")]
+    if note:
+        blocks.append(_Para(f"Reference: {note}."))
+    blocks += [
+        _Para(where + (" ρ(k) are exact interval minima (the roots of dT̄²/dt on each segment, intervals split at "
+                       "the knots)." if getattr(margin, "exact", False) else "")),
+        _Figure("reference_3d.png", "The reference path over the run, coloured by ρ(t), with its waypoints (triangles), "
+                                    "knots (dots) and the point where ρ is smallest (star)."),
+    ]
+    return blocks

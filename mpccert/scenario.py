@@ -39,12 +39,14 @@ from .errors import ExpressionError, InvalidParameterError, MpcCertError, Scenar
 from .expressions import expression_size
 from .margin import ThrustMargin
 from .model import OuterLoopModel
-from .mpc import CONTROLLERS, Backend, TrackingMPC
-from .polytope import Polytope, cube, dodecahedron, polytope_by_name
+from .ball import Ball, ball, constraint_set_by_name
+from .mpc import ALL_CONTROLLERS, Backend, TrackingMPC
+from .polytope import Polytope, cube
 from .quadrotor import QuadrotorParameters, RigidBodyState, yaw_rotation
 from .reference import FlatReference
 from .simulate import SimulationResult, simulate_outer_loop
 from .stability import DEFAULT_CIRCLE_TOL
+from .trajectories import PolynomialReference, read_samples
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -52,7 +54,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 __all__ = ["Scenario", "load_scenario", "paper_scenario", "parse_scenario", "controller_certificate", "SCHEMA",
-           "BUNDLED"]
+           "BUNDLED", "build_reference", "reference_note", "REFERENCE_KEYS"]
 
 _REQUIRED = object()
 
@@ -80,8 +82,17 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "tau_g": _Key("numbers3", (0.0, 0.0, 0.0), "gyroscopic torque tau_g [N m]"),
     },
     "reference": {
-        "position": _Key("strings3", _REQUIRED, "p_bar(t): three expressions in t [m], NED"),
-        "yaw": _Key("string", "0", "heading psi_bar(t) [rad]"),
+        "kind": _Key("string", "expressions", "'expressions', 'polynomial', 'waypoints' or 'samples' (see REFERENCE_KEYS)"),
+        "position": _Key("strings3", None, "kind 'expressions' (required): p_bar(t), three expressions in t [m], NED"),
+        "yaw": _Key("string", "0", "heading psi_bar(t) [rad], an expression in t (kinds 'expressions', 'polynomial', 'waypoints'; not with yaw_coefficients / yaw_waypoints)"),
+        "durations": _Key("data", None, "kinds 'polynomial', 'waypoints' (required): segment durations [s], each > 0"),
+        "coefficients": _Key("data", None, "kind 'polynomial' (required): per segment the x, y, z coefficient lists, ascending powers of tau = t - t_start"),
+        "yaw_coefficients": _Key("data", None, "kind 'polynomial': per segment one yaw coefficient list [rad]"),
+        "waypoints": _Key("data", None, "kind 'waypoints' (required): [x, y, z] points [m], NED, joined by minimum snap"),
+        "yaw_waypoints": _Key("data", None, "kind 'waypoints': heading at each waypoint [rad]"),
+        "closed": _Key("bool", False, "kinds 'polynomial', 'waypoints': a closed course flown lap after lap"),
+        "file": _Key("string", None, "kind 'samples' (required): CSV t,x,y,z[,yaw], path relative to the scenario file"),
+        "degree": _Key("int", 5, "kind 'samples': spline degree, 5 to 9"),
     },
     "outer_loop": {
         "h": _Key("number", _REQUIRED, "MPC sampling period [s]"),
@@ -91,7 +102,7 @@ SCHEMA: dict[str, dict[str, _Key]] = {
         "Q": _Key("weight12", _REQUIRED, "stage state weight: 12 diagonal entries or a 12x12 matrix"),
         "Q_layout": _Key("string", _REQUIRED, "layout Q is written in: 'per-axis' or 'block'"),
         "R": _Key("weight3", _REQUIRED, "stage input weight: 3 diagonal entries or a 3x3 matrix"),
-        "polytope": _Key("string", _REQUIRED, "the set U: 'dodecahedron' (C-MPC), 'cube' (D-MPC), 'octahedron', 'icosahedron', 'sphere-fibonacci-<n>', 'geodesic-<f>'"),
+        "polytope": _Key("string", _REQUIRED, "the set U: 'dodecahedron' (C-MPC), 'cube' (D-MPC), 'octahedron', 'icosahedron', 'sphere-fibonacci-<n>', 'geodesic-<f>', or 'ball' (the exact ||a_d|| <= rho)"),
     },
     "inner_loop": {
         "K_omega_factor": _Key("number", 30.0, "K_omega = K_omega_factor * J (eq. tau)"),
@@ -188,6 +199,14 @@ def _convert(where: str, kind: str, value: Any) -> Any:
     if kind == "string":
         if not isinstance(value, str):
             raise bad("a string")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise bad("true or false")
+        return value
+    if kind == "data":  # nested lists, checked by the section's own validation (_check_reference)
+        if not isinstance(value, list):
+            raise bad("a list")
         return value
     if kind == "numbers3":
         if not (isinstance(value, list) and len(value) == 3 and all(_is_number(v) for v in value)):
@@ -309,7 +328,9 @@ class Scenario:
         vehicle = self.vehicle()
         o = self.values["outer_loop"]
         n = round(self.values[""]["duration"] / o["h"]) + o["horizon"]
-        nodes = sum(expression_size(e) for order in (1, 2) for e in ref.derivative_expr(order))
+        nodes = sum(expression_size(e) for order in (1, 2) for e in ref.derivative_expr(order)) \
+            if hasattr(ref, "derivative_expr") else 0
+        _check_reference_covers(self.values, ref, self.source)
         if n * nodes > MAX_MARGIN_WORK:
             raise ScenarioError(
                 f"{self.source}: reference.position is too costly for this run: its velocity and acceleration "
@@ -352,14 +373,11 @@ class Scenario:
         v, o = self.values["vehicle"], self.values["outer_loop"]
         return self._once("model", lambda: OuterLoopModel(drag=v["drag"], gamma=o["gamma"], h=o["h"]), "outer_loop.h, outer_loop.gamma")
 
-    def reference(self) -> FlatReference:
-        """The :class:`~mpccert.reference.FlatReference` of ``[reference]``."""
+    def reference(self) -> FlatReference | PolynomialReference:
+        """The reference of ``[reference]``: a :class:`~mpccert.reference.FlatReference` (``kind =
+        "expressions"``) or a :class:`~mpccert.trajectories.PolynomialReference` (the other kinds)."""
         v, r = self.values["vehicle"], self.values["reference"]
-        return self._once(
-            "reference",
-            lambda: FlatReference(r["position"], r["yaw"], g=v["g"], drag=v["drag"]),
-            "reference.",
-        )
+        return self._once("reference", lambda: build_reference(r, g=v["g"], drag=v["drag"]), "reference.")
 
     def vehicle(self) -> QuadrotorParameters:
         """The :class:`~mpccert.quadrotor.QuadrotorParameters` of ``[vehicle]``."""
@@ -385,9 +403,9 @@ class Scenario:
             "thrust margin",
         )
 
-    def polytope(self) -> Polytope:
-        """The polytope named by ``outer_loop.polytope``."""
-        return self._once("polytope", lambda: polytope_by_name(self.values["outer_loop"]["polytope"]), "outer_loop.polytope")
+    def polytope(self) -> Polytope | Ball:
+        """The set named by ``outer_loop.polytope``: a polytope, or the ball for ``"ball"``."""
+        return self._once("polytope", lambda: constraint_set_by_name(self.values["outer_loop"]["polytope"]), "outer_loop.polytope")
 
     @property
     def h(self) -> float:
@@ -496,27 +514,29 @@ class Scenario:
         )
 
     def controller_certificate(self, controller: str, **overrides: Any) -> Certificate:
-        """The certificate of one of the paper's three controllers (:data:`~mpccert.mpc.CONTROLLERS`).
+        """The certificate of one of the controllers (:data:`~mpccert.mpc.ALL_CONTROLLERS`).
 
-        ``"c-mpc"`` uses the dodecahedron, ``"d-mpc"`` the cube, both with
-        the time-varying :math:`\\rho(k)`; ``"baseline"`` uses the cube with
+        ``"c-mpc"`` uses the scenario's ``outer_loop.polytope`` (the
+        dodecahedron in the paper scenario: the set :meth:`certify`
+        certifies, so ``certify`` and ``simulate`` agree), ``"d-mpc"`` the
+        cube, ``"ball-mpc"`` the exact ball (:func:`mpccert.ball.ball`), all
+        with the time-varying :math:`\\rho(k)`; ``"baseline"`` uses the cube with
         the constant radius :math:`\\min_t\\rho(t)` (see
-        :meth:`~mpccert.margin.ThrustMargin.to_time_invariant`).  The
-        scenario's ``outer_loop.polytope`` is not used.  The paper's
+        :meth:`~mpccert.margin.ThrustMargin.to_time_invariant`).  The paper's
         Baseline (from its reference [Alexpaper]) also has an auxiliary
         stabilising constraint that the paper does not give; ours is the
         time-invariant decoupled variant without it.  ``overrides`` as in
         :meth:`certify`.
         """
-        if controller not in CONTROLLERS:
-            raise InvalidParameterError(f"controller must be one of {sorted(CONTROLLERS)}; got {controller!r}.")
+        if controller not in ALL_CONTROLLERS:
+            raise InvalidParameterError(f"controller must be one of {sorted(ALL_CONTROLLERS)}; got {controller!r}.")
         settings = self._certificate_settings(overrides)
 
         def build() -> Certificate:
             margin = self.margin()
             if controller == "baseline":
                 margin = margin.to_time_invariant()
-            poly = dodecahedron() if controller == "c-mpc" else cube()
+            poly = {"c-mpc": self.polytope, "ball-mpc": ball}.get(controller, cube)()
             return self._certify(margin, poly, settings, False)
 
         return self._once(f"controller:{controller}:{sorted(settings.items())!r}", build, f"certificate of {controller}")
@@ -608,8 +628,8 @@ class Scenario:
         -------
         CascadeResult
         """
-        if controller not in CONTROLLERS:
-            raise InvalidParameterError(f"controller must be one of {sorted(CONTROLLERS)}; got {controller!r}.")
+        if controller not in ALL_CONTROLLERS:
+            raise InvalidParameterError(f"controller must be one of {sorted(ALL_CONTROLLERS)}; got {controller!r}.")
         steps = None if duration is None else self.steps_of(duration)
         mpc = TrackingMPC(self.controller_certificate(controller), backend=backend, solver_settings=solver_settings)
         return run_cascade(
@@ -622,7 +642,7 @@ class Scenario:
 
 
 def controller_certificate(scenario: Scenario, controller: str, **overrides: Any) -> Certificate:
-    """:meth:`Scenario.controller_certificate`: the certificate of ``"c-mpc"``, ``"d-mpc"`` or ``"baseline"``."""
+    """:meth:`Scenario.controller_certificate`: the certificate of ``"c-mpc"``, ``"d-mpc"``, ``"baseline"`` or ``"ball-mpc"``."""
     if not isinstance(scenario, Scenario):
         raise InvalidParameterError(
             f"scenario must be a Scenario (from load_scenario or paper_scenario); got {type(scenario).__name__}."
@@ -630,23 +650,20 @@ def controller_certificate(scenario: Scenario, controller: str, **overrides: Any
     return scenario.controller_certificate(controller, **overrides)
 
 
-def parse_scenario(data: dict[str, Any], *, source: str = "<memory>",
+def parse_scenario(data: dict[str, Any], *, source: str = "<memory>", base_dir: str | Path | None = None,
                    prebuilt: Callable[[Scenario], None] | None = None) -> Scenario:
     """Validate a scenario given as a dict (the parsed TOML) and fill in defaults.
 
-    Parameters
-    ----------
-    data : dict
-        The parsed TOML.
-    source : str, optional
-        Label used in messages.
-    prebuilt : callable, optional
-        ``prebuilt(scenario)`` is called after the values are checked and
-        before the objects are built and validated; it may put into
-        ``scenario._cache`` objects the caller built earlier *from the same
-        inputs* (the sweep's per-worker pool, :mod:`mpccert.sweep_engine`), so
-        that the reference's lambdified functions are not rebuilt for every
-        sweep point.  The validation itself still runs on them.
+    ``base_dir`` is the directory a relative ``reference.file`` is read from (:func:`load_scenario`
+    passes the scenario file's directory; default: the current directory).  The path is stored
+    resolved (absolute), so :meth:`Scenario.updated` and :meth:`Scenario.to_dict` keep pointing at
+    the same file.
+
+    ``prebuilt(scenario)``, if given, is called after the values are checked and before the
+    objects are built and validated; it may put into ``scenario._cache`` objects the caller built
+    earlier *from the same inputs* (the sweep's per-worker pool, :mod:`mpccert._sweep_pool`), so
+    that the reference's lambdified functions are not rebuilt for every sweep point.  The
+    validation itself still runs on them.
 
     Raises
     ------
@@ -681,7 +698,9 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<memory>",
             )
         out: dict[str, Any] = {}
         for key, spec in keys.items():
-            if key in given:
+            if key in given and given[key] is None and spec.default is None:
+                out[key] = None    # an unset optional key, as Scenario.values holds it
+            elif key in given:
                 out[key] = _convert(f"{source}: {_where(section, key)}", spec.kind, given[key])
             elif spec.default is _REQUIRED:
                 raise ScenarioError(f"{source}: missing required key {_where(section, key)} ({spec.doc}).")
@@ -689,6 +708,7 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<memory>",
                 out[key] = spec.default
         values[section] = out
     _check_values(values, source)
+    _check_reference(values["reference"], source, base_dir)
     scenario = Scenario(values, source)
     if prebuilt is not None:
         prebuilt(scenario)
@@ -846,7 +866,7 @@ def load_scenario(path: str | Path) -> Scenario:
         data = tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{p}: not valid TOML: {exc}.") from exc
-    return parse_scenario(data, source=str(p))
+    return parse_scenario(data, source=str(p), base_dir=p.resolve().parent)
 
 
 def bundled_text(name: str) -> str:
@@ -859,3 +879,138 @@ def bundled_text(name: str) -> str:
 def paper_scenario(name: str = "paper") -> Scenario:
     """The bundled scenario ``name`` (default: the paper's case study)."""
     return parse_scenario(tomllib.loads(bundled_text(name)), source=f"bundled:{name}")
+
+
+# ---------------------------------------------------------------------- [reference]
+REFERENCE_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "expressions": (("position",), ("yaw",)),
+    "polynomial": (("durations", "coefficients"), ("yaw", "yaw_coefficients", "closed")),
+    "waypoints": (("waypoints", "durations"), ("yaw", "yaw_waypoints", "closed")),
+    "samples": (("file",), ("degree",)),
+}
+"""Per ``reference.kind``: its (required, optional) keys; ``kind`` itself is allowed with each."""
+
+
+def _check_reference(ref: dict[str, Any], source: str, base_dir: str | Path | None) -> None:
+    """The ``[reference]`` section: the kind, the keys it takes, and the sample file's path.
+
+    Keys of another kind are rejected (a key that would be ignored is a mistake), required keys of
+    the kind must be given.  A relative ``file`` is resolved against ``base_dir`` and stored
+    absolute.  The values themselves are checked when the reference is built
+    (:func:`build_reference`), with messages naming the key.
+    """
+    kind = ref["kind"]
+    if kind not in REFERENCE_KEYS:
+        raise ScenarioError(
+            f"{source}: reference.kind must be one of {', '.join(repr(k) for k in REFERENCE_KEYS)}; got {_preview(kind)}."
+        )
+    required, optional = REFERENCE_KEYS[kind]
+    defaults = {k: spec.default for k, spec in SCHEMA["reference"].items()}
+    given = {k for k, v in ref.items() if k != "kind" and v != defaults[k]}
+    extra = sorted(given - set(required) - set(optional))
+    if extra:
+        raise ScenarioError(
+            f"{source}: {', '.join('reference.' + k for k in extra)} not used by reference.kind = {kind!r}; "
+            f"its keys are {', '.join(required + optional)}. Remove {'them' if len(extra) > 1 else 'it'} or change the kind."
+        )
+    for key in required:
+        if ref[key] is None:
+            raise ScenarioError(
+                f"{source}: missing required key reference.{key} for reference.kind = {kind!r} "
+                f"({SCHEMA['reference'][key].doc})."
+            )
+    if kind == "samples":
+        path = Path(ref["file"]).expanduser()
+        if not path.is_absolute():
+            path = Path(base_dir if base_dir is not None else Path.cwd()) / path
+        ref["file"] = str(path.resolve())
+
+
+def build_reference(ref: dict[str, Any], *, g: float, drag: Any) -> Any:
+    """Build the reference of a validated ``[reference]`` section (see :data:`REFERENCE_KEYS`).
+
+    Raises
+    ------
+    MpcCertError
+        From the reference kind, with a message that names the argument (the key of the section).
+    """
+    kind = ref["kind"]
+    yaw = ref["yaw"]
+    if kind == "expressions":
+        return FlatReference(ref["position"], yaw, g=g, drag=drag)
+    # the default heading "0" of a piecewise kind is the zero polynomial (no expression to compile);
+    # with yaw_coefficients / yaw_waypoints a yaw expression other than the default is a conflict
+    yaw = None if yaw == SCHEMA["reference"]["yaw"].default else yaw
+    try:
+        if kind == "polynomial":
+            return PolynomialReference.from_segments(
+                ref["durations"], ref["coefficients"], ref["yaw_coefficients"], yaw=yaw, g=g, drag=drag,
+                periodic=ref["closed"],
+            )
+        if kind == "waypoints":
+            return PolynomialReference.from_waypoints(
+                ref["waypoints"], ref["durations"], yaw=yaw, yaw_waypoints=ref["yaw_waypoints"],
+                closed=ref["closed"], g=g, drag=drag,
+            )
+    except InvalidParameterError as exc:   # the messages start with the key: "reference." + message
+        raise ScenarioError(str(exc)) from exc
+    try:
+        t, p, psi = read_samples(ref["file"])
+        return PolynomialReference.from_samples(t, p, psi, degree=ref["degree"], g=g, drag=drag)
+    except InvalidParameterError as exc:
+        key = "degree" if str(exc).startswith("degree") else "file"
+        raise ScenarioError(f"{key}: {exc}") from exc
+
+
+def _check_reference_covers(values: dict[str, dict[str, Any]], ref: Any, source: str) -> None:
+    """The run plus the horizon must lie where the reference is defined (or held, or repeated)."""
+    covered = getattr(ref, "covered_until", None)
+    if not callable(covered):
+        return
+    o = values["outer_loop"]
+    needed = values[""]["duration"] + o["horizon"] * o["h"]
+    until = covered()
+    if needed > until * (1 + 1e-12):
+        raise ScenarioError(
+            f"{source}: the run needs the reference until duration + outer_loop.horizon * outer_loop.h = "
+            f"{needed:g} s, but the {ref.kind} reference ends at {until:g} s and cannot be held there (it does "
+            f"not end at rest). Shorten duration to at most {until - o['horizon'] * o['h']:g} s, or "
+            f"{'log a longer flight' if ref.kind == 'samples' else 'end the trajectory at rest'}."
+        )
+
+
+def reference_note(scenario: "Scenario") -> str | None:
+    """One line on a non-expression reference: its kind, span, what it does after its end, the fit.
+
+    ``None`` for ``kind = "expressions"`` (their output is unchanged).  Says when the run is longer
+    than the trajectory and the final point is held at rest (or the closed course repeated).
+    """
+    ref = scenario.reference()
+    kind = getattr(ref, "kind", None)
+    if kind is None:
+        return None
+    o = scenario.values["outer_loop"]
+    needed = scenario.values[""]["duration"] + o["horizon"] * o["h"]
+    parts = [f"{kind}, {ref.segments} segment{'s' if ref.segments != 1 else ''} of degree {ref.degree}, "
+             f"t in [0, {ref.end_time:g}] s"]
+    if ref.waypoints is not None:
+        parts.append(f"minimum snap through {len(ref.waypoints)} waypoints")
+    fit = ref.fit
+    if fit is not None:
+        parts.append(
+            f"{fit.samples} samples, spline fit residual {fit.max_residual:.2g} m, every-other-sample check "
+            f"{fit.half_position_difference:.2g} m / {fit.half_acceleration_difference:.2g} m/s^2"
+        )
+        if fit.sparse:
+            parts.append(
+                f"THE SAMPLES ARE TOO SPARSE for the requested smoothness (the acceleration is resolved only to "
+                f"{fit.half_acceleration_difference:.2g} m/s^2 > {fit.sparse_tol:g} g): the thrust, the attitude and "
+                f"the body rates of this reference are not those of the logged flight; log at a higher rate"
+            )
+    if needed > ref.end_time:
+        if ref.periodic:
+            parts.append(f"the run ({needed:g} s with the horizon) repeats the closed course")
+        else:
+            parts.append(f"the run ({needed:g} s with the horizon) holds the final point at rest after {ref.end_time:g} s")
+    parts.append("thrust margin from exact segment minima")
+    return "; ".join(parts)

@@ -155,13 +155,13 @@ def outer_loop_result(
 ) -> SimulationResult:
     r"""A :class:`SimulationResult` from a :class:`MPCLog` and the inter-sample signals (arrays made read-only).
 
-    The polytope gauge :math:`\max_j|f_j^\top a_d(t)|`, the stage cost and
+    The set's gauge (:math:`\max_j|f_j^\top a_d(t)|`, or :math:`\|a_d(t)\|` for the ball), the stage cost and
     the terminal cost :math:`V(x_k)` are computed here, once for both simulations.
     """
     cert = mpc.certificate
     K = log.u.shape[0]
     xs, us = log.x, log.u
-    gauge = np.max(np.abs(a_d_fine @ cert.polytope.rows.T), axis=1)
+    gauge = np.asarray(cert.polytope.gauge(a_d_fine), dtype=np.float64)  # max_j |f_j a_d|, or ||a_d|| for the ball
     stage = np.einsum("ij,jk,ik->i", xs[:K], cert.Q, xs[:K]) + np.einsum("ij,jk,ik->i", us, cert.R, us)
     V = cert.terminal_cost(xs)
     for arr in (xs, us, log.fallback, log.solve_s, log.iterations, log.cost, a_d_fine, t_fine, rho_fine,

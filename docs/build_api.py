@@ -13,7 +13,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 MODULES = [
-    "mpccert.model", "mpccert.layout", "mpccert.expressions", "mpccert.reference", "mpccert.trajectories", "mpccert.margin",
+    "mpccert.model", "mpccert.layout", "mpccert.expressions", "mpccert.reference", "mpccert.trajectories",
+    "mpccert.waypoints", "mpccert.samples", "mpccert.margin",
     "mpccert.polytope", "mpccert.ball", "mpccert.constraints", "mpccert.stability", "mpccert.certificate",
     "mpccert.rigorous", "mpccert.mpc", "mpccert.outcomes", "mpccert.simulate", "mpccert.study", "mpccert.scenario",
     "mpccert.report", "mpccert.plots", "mpccert.errors", "mpccert.citations", "mpccert.notation", "mpccert.repair",

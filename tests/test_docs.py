@@ -16,7 +16,7 @@ MODULES = [
     "mpccert.layout", "mpccert.model", "mpccert.reference", "mpccert.margin", "mpccert.polytope",
     "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.mpc", "mpccert.simulate",
     "mpccert.scenario", "mpccert.study", "mpccert.citations", "mpccert.claims", "mpccert.notation", "mpccert.repair",
-    "mpccert.trajectories",
+    "mpccert.trajectories", "mpccert.waypoints", "mpccert.samples",
 ]
 
 

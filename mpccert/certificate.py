@@ -694,8 +694,8 @@ class Certificate:
                 lines += [f"  {c.key}: {c.status}: {display(c.reason)}" for c in bad]
         else:
             lines += ["", "All checks hold." if not bad else f"{len(bad)} check(s) FAIL."]
-            lines.append("(Floating-point checks within the stated tolerances, ρ(j) sampled: estimated, not "
-                         "proved; --rigorous proves them in ball arithmetic.)")
+            lines.append(f"(Floating-point checks within the stated tolerances, {rho_source(margin)}: estimated, "
+                         "not proved; --rigorous proves them in ball arithmetic.)")
         return "\n".join(lines)
 
     def to_markdown(self) -> str:
@@ -1035,3 +1035,14 @@ def _certify(
         **contents, checks=checks, timings=timings, rigorous=rho_bounds is not None,
         rho_k_upper=rho_up, proof=proof,
     )
+
+
+def rho_source(margin: Any = None) -> str:
+    """How the float certificate's ρ(j) were obtained, in words, for the verdict line.
+
+    ``"ρ(j) from exact per-segment minima"`` when ``margin`` is a
+    :class:`~mpccert.margin.ThrustMargin` with exact interval minima (a piecewise
+    polynomial reference; still floating point), otherwise ``"ρ(j) sampled"``
+    (also when no margin is given: the verdict then claims the weaker of the two).
+    """
+    return "ρ(j) from exact per-segment minima" if bool(getattr(margin, "exact", False)) else "ρ(j) sampled"

@@ -24,6 +24,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .certificate import rho_source
 from .citations import cite
 from .notation import describe_initial_error, display, unit_of
 from .plots import figure, plot_thrust_margin
@@ -179,7 +180,7 @@ def build_blocks(
         _Para(
             ("**Verdict: every hypothesis and inequality of Theorems 1–3 and Lemma 4 holds for this design**"
              + ("" if getattr(cert, "rigorous", False) else
-                " (floating-point checks with ρ(j) sampled — estimated, not proved; "
+                f" (floating-point checks with {rho_source(margin)} — estimated, not proved; "
                 "`mpccert certify --rigorous` proves them)")
              if cert.holds else f"**Verdict: {len(cert.failed)} check(s) FAIL — the guarantees of Theorem 3 do not apply**"),
             "ok" if cert.holds else "fail",

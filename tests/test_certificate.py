@@ -477,3 +477,18 @@ def test_passing_certificate_has_no_repair_hints(paper_certificate):
 
     assert repair_hints(paper_certificate) == {}
     assert "repair:" not in paper_certificate.to_text()
+
+
+def test_float_verdict_says_how_rho_was_obtained(paper):
+    """The verdict line names the source of ρ(j): sampled for expressions, exact minima for polynomials."""
+    import pathlib
+
+    from mpccert.scenario import load_scenario
+
+    cert = paper.certify()
+    assert "ρ(j) sampled" in cert.to_text(margin=paper.margin())
+    assert "ρ(j) sampled" in cert.to_text()  # without the margin, the weaker claim
+    race = load_scenario(pathlib.Path(__file__).parents[1] / "examples" / "racetrack.toml")
+    assert race.margin().exact
+    text = race.certify().to_text(margin=race.margin())
+    assert "ρ(j) from exact per-segment minima" in text and "ρ(j) sampled" not in text

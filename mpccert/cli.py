@@ -197,7 +197,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _simulation_table(results: Sequence[object]) -> str:
     """The outer-loop table: margins with the allowance their checks grant, and the verdict of each."""
     head = (f"{'controller':<10} {'rmse x':>7} {'rmse y':>7} {'rmse z':>7} {'comb.':>7} "
-            f"{'polytope margin':>20} {'ball margin':>20} {'T min':>6} {'T max':>6} {'fallb.':>6} {'inacc.':>6} "
+            f"{'polytope margin':>20} {'ball margin':>20} {'T min':>6} {'T max':>6} {'fallb.':>6} {'n.opt.':>6} "
             f"{'med. ms':>7} {'wall s':>6}")
     lines = [head, "-" * len(head)]
     for r in results:
@@ -212,13 +212,13 @@ def _simulation_table(results: Sequence[object]) -> str:
             f"{s['controller']:<10} {s['rmse'][0]:>7.3f} {s['rmse'][1]:>7.3f} {s['rmse'][2]:>7.3f} "
             f"{s['rmse_combined']:>7.3f} {cell('polytope_inter_sample', s['min_polytope_margin']):>20} "
             f"{cell('ball_inter_sample', s['min_ball_margin']):>20} "
-            f"{s['min_thrust']:>6.2f} {s['max_thrust']:>6.2f} {s['fallbacks']:>6d} {s['inaccurate']:>6d} "
+            f"{s['min_thrust']:>6.2f} {s['max_thrust']:>6.2f} {s['fallbacks']:>6d} {s['not_optimal']:>6d} "
             f"{s['median_solve_ms']:>7.2f} {s['wall_s']:>6.2f}"
         )
     lines.append("rmse [m] over the samples; margins [m/s²] = min over t (inter-sample) of radius − gauge(a_d) "
                  "(polytope, Lemma 1) and ρ(t) − ‖a_d‖ (ball, eq. (23)); a margin holds when it is ≥ minus the "
                  "allowance shown (the solver's round-off), and only within it; T = thrust [m/s²]; "
-                 "fallb., inacc.: steps [count]; med. ms: median solve time [ms]; wall s: run time [s].")
+                 "fallb. (fallbacks), n.opt. (solves not optimal): steps [count]; med. ms: median solve time [ms]; wall s: run time [s].")
     return "\n".join(lines)
 
 

@@ -13,14 +13,15 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 MODULES = [
-    "mpccert.model", "mpccert.layout", "mpccert.expressions", "mpccert.reference", "mpccert.trajectories", "mpccert.margin",
-    "mpccert.hgamma", "mpccert.polytope", "mpccert.polytope_core", "mpccert.inscribed", "mpccert.ball",
+    "mpccert.model", "mpccert.layout", "mpccert.expressions", "mpccert.reference", "mpccert.trajectories",
+    "mpccert.waypoints", "mpccert.samples", "mpccert.margin", "mpccert.hgamma",
+    "mpccert.polytope", "mpccert.polytope_core", "mpccert.inscribed", "mpccert.ball",
     "mpccert.constraints", "mpccert.stability", "mpccert.certificate",
     "mpccert.rigorous", "mpccert.mpc", "mpccert.outcomes", "mpccert.simulate", "mpccert.study", "mpccert.scenario",
     "mpccert.report", "mpccert.plots", "mpccert.errors", "mpccert.citations", "mpccert.notation", "mpccert.repair",
 ]
 OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.claims", "mpccert.audit",
-            "mpccert.ball_claims", "mpccert.sweep"]
+            "mpccert.ball_claims", "mpccert.sweeps"]
 
 
 def _signature(obj: object) -> str:

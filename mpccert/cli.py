@@ -197,7 +197,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _simulation_table(results: Sequence[object]) -> str:
     """The outer-loop table: margins with the allowance their checks grant, and the verdict of each."""
     head = (f"{'controller':<10} {'rmse x':>7} {'rmse y':>7} {'rmse z':>7} {'comb.':>7} "
-            f"{'polytope margin':>20} {'ball margin':>20} {'T min':>6} {'T max':>6} {'fallb.':>6} {'inacc.':>6} "
+            f"{'polytope margin':>20} {'ball margin':>20} {'T min':>6} {'T max':>6} {'fallb.':>6} {'n.opt.':>6} "
             f"{'med. ms':>7} {'wall s':>6}")
     lines = [head, "-" * len(head)]
     for r in results:
@@ -212,13 +212,13 @@ def _simulation_table(results: Sequence[object]) -> str:
             f"{s['controller']:<10} {s['rmse'][0]:>7.3f} {s['rmse'][1]:>7.3f} {s['rmse'][2]:>7.3f} "
             f"{s['rmse_combined']:>7.3f} {cell('polytope_inter_sample', s['min_polytope_margin']):>20} "
             f"{cell('ball_inter_sample', s['min_ball_margin']):>20} "
-            f"{s['min_thrust']:>6.2f} {s['max_thrust']:>6.2f} {s['fallbacks']:>6d} {s['inaccurate']:>6d} "
+            f"{s['min_thrust']:>6.2f} {s['max_thrust']:>6.2f} {s['fallbacks']:>6d} {s['not_optimal']:>6d} "
             f"{s['median_solve_ms']:>7.2f} {s['wall_s']:>6.2f}"
         )
     lines.append("rmse [m] over the samples; margins [m/s²] = min over t (inter-sample) of radius − gauge(a_d) "
                  "(polytope, Lemma 1) and ρ(t) − ‖a_d‖ (ball, eq. (23)); a margin holds when it is ≥ minus the "
                  "allowance shown (the solver's round-off), and only within it; T = thrust [m/s²]; "
-                 "fallb., inacc.: steps [count]; med. ms: median solve time [ms]; wall s: run time [s].")
+                 "fallb. (fallbacks), n.opt. (solves not optimal): steps [count]; med. ms: median solve time [ms]; wall s: run time [s].")
     return "\n".join(lines)
 
 
@@ -279,6 +279,18 @@ def _terminal_progress(label: str, done: int, total: int) -> None:
     sys.stderr.flush()
 
 
+def _sweep_dir(args: argparse.Namespace) -> Any:
+    """``report --sweep DIR``: the sweep's output directory (a Path), checked before any work."""
+    from pathlib import Path
+
+    if getattr(args, "sweep", None) is None:
+        return None
+    d = Path(args.sweep)
+    if not (d / "results.sqlite").is_file():
+        raise _UsageError(f"--sweep {args.sweep!r}: no results.sqlite there; give the --out DIR of `mpccert sweep`")
+    return d
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from .report import write_report
 
@@ -288,7 +300,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     progress = _terminal_progress if sys.stderr.isatty() else None
     try:
         rep = write_report(scenario, args.out, cascade=args.cascade, audit=args.audit,
-                           audit_examples=args.examples, progress=progress)
+                           audit_examples=args.examples, progress=progress, sweep=_sweep_dir(args))
     except OSError as exc:
         raise _UsageError(f"cannot write the report to {args.out!r}: {exc.strerror or exc}") from exc
     print(f"wrote {rep.html} and {rep.markdown} with {len(rep.figures)} figures")
@@ -306,7 +318,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from .errors import SweepEngineError
-    from .sweep import load_sweep, run_sweep
+    from .sweeps import load_sweep, run_sweep
 
     out = Path(args.out)
     if args.resume and not (out / "results.sqlite").exists():
@@ -433,6 +445,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default="report", help="output directory (default ./report)")
     p.add_argument("--cascade", action="store_true", help="include the nonlinear cascade simulation")
     p.add_argument("--audit", action="store_true", help="include the property audit")
+    p.add_argument("--sweep", metavar="DIR", help="include the summary and map of the sweep in DIR (mpccert sweep --out DIR)")
     p.add_argument("--examples", type=_examples, default=100,
                    help=f"examples per claim for --audit (default 100, at most {MAX_REPORT_EXAMPLES})")
     p.set_defaults(func=_cmd_report)

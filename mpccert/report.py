@@ -24,6 +24,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .certificate import rho_source
 from .citations import cite
 from .notation import describe_initial_error, display, unit_of
 from .plots import figure, plot_thrust_margin
@@ -179,7 +180,7 @@ def build_blocks(
         _Para(
             ("**Verdict: every hypothesis and inequality of Theorems 1–3 and Lemma 4 holds for this design**"
              + ("" if getattr(cert, "rigorous", False) else
-                " (floating-point checks with ρ(j) sampled — estimated, not proved; "
+                f" (floating-point checks with {rho_source(margin)} — estimated, not proved; "
                 "`mpccert certify --rigorous` proves them)")
              if cert.holds else f"**Verdict: {len(cert.failed)} check(s) FAIL — the guarantees of Theorem 3 do not apply**"),
             "ok" if cert.holds else "fail",
@@ -403,6 +404,7 @@ def write_report(
     audit: bool = False,
     audit_examples: int = 100,
     progress: Progress | None = None,
+    sweep: str | Path | None = None,
 ) -> Report:
     """Write ``report.md``, ``report.html`` and their PNG figures into ``out_dir``.
 
@@ -421,6 +423,9 @@ def write_report(
     audit_examples : int, optional
     progress : callable, optional
         Called as ``progress(label, done, total)`` before each long step.
+    sweep : path, optional
+        A sweep's output directory (``mpccert sweep --out DIR``): adds a
+        section with its summary and map (:mod:`mpccert._sweep_report`).
 
     Returns
     -------
@@ -432,6 +437,12 @@ def write_report(
         scenario, out, simulate=simulate, cascade=cascade, audit=audit,
         audit_examples=audit_examples, progress=progress,
     )
+    if sweep is not None:
+        from ._sweep_report import sweep_blocks
+
+        sweep_section, sweep_figures = sweep_blocks(sweep, out)
+        blocks += sweep_section
+        figures += sweep_figures
     md_path, html_path = out / "report.md", out / "report.html"
     md_path.write_text(_md(blocks), encoding="utf-8")
     html_path.write_text(_html(blocks, f"mpccert report: {scenario.name}"), encoding="utf-8")

@@ -1,4 +1,4 @@
-"""mpccert.sweep: sweep files, the Dask engine on a real LocalCluster, resumable results, disturbances.
+"""mpccert.sweeps (the API behind mpccert.sweep): sweep files, the Dask engine on a real LocalCluster, resumable results, disturbances.
 
 One LocalCluster of 2 worker processes is started for the module.  The base
 scenario is the paper's with a 1 s run and N = 5, so a point costs well under
@@ -23,7 +23,7 @@ import pytest
 from mpccert import hgamma_grid, paper_scenario
 from mpccert.cli import main
 from mpccert.errors import InvalidParameterError
-from mpccert.sweep import (
+from mpccert.sweeps import (
     PlantDisturbance,
     ResultStore,
     SweepError,
@@ -32,10 +32,10 @@ from mpccert.sweep import (
     run_sweep,
     write_sweep_plots,
 )
-from mpccert.sweep import sweep as sweep_api
+from mpccert.sweeps import sweep as sweep_api
 
 ROOT = Path(__file__).resolve().parents[1]
-VOLATILE = ("wall_s", "worker", "run_id")
+VOLATILE = ("wall_s", "cpu_s", "worker", "run_id")
 
 
 def _short_text() -> str:
@@ -55,10 +55,10 @@ def base_file(tmp_path_factory):
 @pytest.fixture(scope="module")
 def base(base_file):
     from mpccert import load_scenario
-    from mpccert.sweep import _prime
+    from mpccert.sweeps import POOL
 
     scenario = load_scenario(base_file)
-    _prime(scenario)  # the in-process (serial) points reuse its reference and margin
+    POOL.prime(scenario)  # the in-process (serial) points reuse its reference and margin
     return scenario
 
 
@@ -171,8 +171,9 @@ def test_zip_and_product():
         ({"base": "paper", "disturbance": {"wind_x": 1.0}}, "closed_loop"),
         ({"base": "paper", "disturbance": {"windx": 1.0}, "compute": {"closed_loop": ["c-mpc"]}}, "windx"),
         ({"base": "paper", "disturbance": {"thrust_gain": -1.0}, "compute": {"closed_loop": ["c-mpc"]}}, "thrust_gain"),
-        ({"base": "paper", "disturbance": {"wind_x": 1.0}, "compute": {"closed_loop": ["c-mpc"], "cascade": True}},
-         "outer-loop"),
+        # a disturbed cascade is allowed (issue 14); a delay of the inner loop needs the cascade
+        ({"base": "paper", "disturbance": {"inner_delay": 0.01}, "compute": {"closed_loop": ["c-mpc"]}},
+         "inner_delay .*only the cascade"),
         ({"base": "paper", "axes": {"disturbance.gust": {"grid": [1.0]}}}, "disturbance.gust"),
         ({"base": "paper", "axes": {'label.a"b': {"grid": [1.0]}}}, "label axis needs a name"),
     ],
@@ -270,7 +271,7 @@ def test_gusts_and_noise_are_seeded(base):
 
 def test_thrust_gain_is_applied_to_the_plant_thrust(base):
     from mpccert import TrackingMPC, simulate_outer_loop
-    from mpccert.mpc import controller_certificate
+    from mpccert.scenario import controller_certificate
     from mpccert.simulate import initial_error_at_rest
 
     ref, margin = base.reference(), base.margin()
@@ -475,6 +476,9 @@ def test_examples_are_valid_sweep_files():
     assert set(hg.keys) == {"outer_loop.h", "outer_loop.gamma"} and hg.base.name == "paper"
     rb = load_sweep(ROOT / "examples" / "robustness.toml")
     assert rb.disturbed and set(rb.compute.closed_loop) == {"c-mpc", "d-mpc"}
+    cr = load_sweep(ROOT / "examples" / "sweep_cascade_robustness.toml")
+    assert cr.disturbed and cr.compute.cascade and len(cr.points()) == 16
+    assert all(0.0 <= p.disturbance["inner_delay"] <= 0.008 for p in cr.points())
 
 
 @pytest.mark.slow
@@ -487,3 +491,161 @@ def test_cascade_columns(base):
         assert r[f"d-mpc.cascade.{col}"] is not None
     # the cascade flies the nonlinear body: its RMSE differs from the outer loop's
     assert r["d-mpc.cascade.rmse_combined"] != r["d-mpc.rmse_combined"]
+
+
+# ------------------------------------------------------------------ the sweep section of mpccert report
+def test_report_sweep_section(tmp_path, base, base_file, capsys, monkeypatch):
+    import mpccert.report
+    from mpccert import write_report
+
+    sdir = tmp_path / "sw"
+    axes = {"outer_loop.gamma": {"grid": [0.1, 0.2, 0.3]}}
+    res = sweep_api(base, axes, compute={"closed_loop": ["c-mpc"]}, engine="serial", out=sdir)
+    # the certificate sections are tests/test_report.py's business (and cost seconds of figures): here the
+    # report's own blocks are a stub, and the sweep section must follow them in both renderings
+    stub = [mpccert.report._Heading("Stub section")]
+    monkeypatch.setattr(mpccert.report, "build_blocks", lambda *a, **k: (list(stub), [], True))
+    rep = write_report(base, tmp_path / "rep", simulate=False, sweep=sdir)
+    md = rep.markdown.read_text(encoding="utf-8")
+    html = rep.html.read_text(encoding="utf-8")
+    assert md.index("## Stub section") < md.index("## Sweep: sweep()") and "Points stored: 3 of 3" in md
+    assert "Sweep: sweep()" in html and "Points stored: 3 of 3" in html
+    holds = sum(1 for r in res if r["holds"])
+    assert 0 < holds < 3 and f"Certificate holds at {holds} of 3 points" in md
+    assert f"points that raised: {len(res.errors)}." in md
+    runs = sum(1 for r in res if r.get("c-mpc.constraints_kept") is not None)
+    assert runs and f"| c-mpc | {runs} |" in md and "holds flips on outer_loop.gamma" in md
+    assert "| hgamma |" in md  # the failing check is listed
+    fig = tmp_path / "rep" / "sweep_line.png"
+    assert fig in rep.figures and fig.stat().st_size > 1000 and "sweep_line.png" in html
+    # a partial sweep says so: drop a row from the database
+    with sqlite3.connect(sdir / "results.sqlite") as db:
+        db.execute("DELETE FROM points WHERE point_id = (SELECT point_id FROM points LIMIT 1)")
+    from mpccert._sweep_report import sweep_blocks
+
+    (tmp_path / "rep2").mkdir()
+    blocks, _ = sweep_blocks(sdir, tmp_path / "rep2")
+    assert any("Points stored: 2 of 3 (the sweep is incomplete" in getattr(b, "text", "") for b in blocks)
+    # the CLI refuses a directory without results before any work, naming the option
+    assert main(["report", str(base_file), "--out", str(tmp_path / "rep3"), "--sweep", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--sweep" in err and "results.sqlite" in err and not (tmp_path / "rep3").exists()
+
+
+def test_object_pool_reuses_only_what_the_point_leaves_unchanged(base):
+    from mpccert.sweeps import ObjectPool
+
+    pool = ObjectPool()
+    a = pool.updated(base, {"outer_loop.gamma": 0.12})
+    assert pool.hits == 0 and pool.builds == 4  # reference, model, polytope and the grid check
+    b = pool.updated(base, {"outer_loop.gamma": 0.15})
+    # the reference, the polytope and the grid check are shared; the model depends on gamma
+    assert b.reference() is a.reference() and b.polytope() is a.polytope() and b.model() is not a.model()
+    assert pool.hits == 3 and b._cache["reference_checked"]
+    c = pool.updated(base, {"outer_loop.h": 0.1, "outer_loop.gamma": 0.2})
+    assert c.reference() is a.reference() and pool.hits == 5  # a new h: a new model and a new grid check
+    # the pooled scenario is the scenario: same values, same certificate
+    direct = base.updated({"outer_loop.gamma": 0.15})
+    assert b.to_dict() == direct.to_dict()
+    assert b.certify().rho_star == direct.certify().rho_star and b.certify().holds == direct.certify().holds
+    # a reference the validation rejects is never pooled: every point with it is rejected again
+    bad = {"reference.yaw": "sqrt(t - 0.5)"}
+    for _ in range(2):
+        with pytest.raises(Exception, match="reference.yaw"):
+            pool.updated(base, bad)
+
+
+def test_parquet_export_only_with_pyarrow(tmp_path, base):
+    from mpccert.sweeps import parquet_available, write_parquet
+
+    res = sweep_api(base, {"outer_loop.gamma": [0.1, 0.2]}, engine="serial", out=tmp_path)
+    if not parquet_available():
+        assert not (tmp_path / "results.parquet").exists()
+        with pytest.raises(ImportError, match="pip install pyarrow"):
+            write_parquet(res.records, tmp_path / "x.parquet")
+        pytest.skip("pyarrow is not installed: no Parquet file is written (checked), and write_parquet says why")
+    import pyarrow.parquet as pq  # pragma: no cover - pyarrow is optional
+
+    table = pq.read_table(tmp_path / "results.parquet")
+    assert table.num_rows == 2 and table.column("outer_loop.gamma").to_pylist() == [0.1, 0.2]
+    assert table.column("holds").to_pylist() == [r["holds"] for r in res]
+
+
+# ------------------------------------------------------------------ the cascade under disturbance
+def test_cascade_field_applies_the_disturbance_to_the_body(base):
+    vehicle = base.vehicle()
+    d = PlantDisturbance(wind=(1.0, -0.5, 0.25), thrust_gain=1.1, drag_factor=2.0, inner_delay=0.01)
+    d.cascade_start(vehicle, 10, 0.05)
+
+    def rates(y, T, Rd, W):  # a stand-in nominal field: zero rates, a torque that reads the state
+        return np.zeros(18), [y[15], 0.0, 0.0]
+
+    field = d.cascade_field(rates)
+    y = np.zeros(18)
+    y[3:6] = [0.3, -0.2, 0.1]
+    y[6:15] = np.eye(3).ravel()
+    for t, w in ((0.0, 1.0), (0.01, 2.0)):
+        y[15] = w
+        field(y, 20.0, None, None, t, True)  # RK4 nodes: the commanded torques are recorded
+    y[15] = 3.0
+    dy, tau = field(y, 20.0, None, None, 0.015)
+    assert tau == [3.0, 0.0, 0.0]  # what the law commands now
+    # the body gets the torque of t - 0.01 = 0.005, halfway between the nodes: 1.5
+    assert np.allclose(dy[15:18], np.asarray(vehicle.J_inv) @ np.array([1.5 - 3.0, 0.0, 0.0]), rtol=1e-12)
+    # v' gains -(k_T - 1) T R e3 - (D_t - D) v + w
+    expect = -0.1 * 20.0 * np.array([0.0, 0.0, 1.0]) - np.asarray(vehicle.drag) * y[3:6] + [1.0, -0.5, 0.25]
+    assert np.allclose(dy[3:6], expect, rtol=1e-12, atol=1e-15)
+    assert np.all(dy[:3] == 0) and np.all(dy[6:15] == 0)
+
+
+def test_cascade_with_a_nominal_disturbance_is_the_nominal_cascade(base):
+    from mpccert.cascade import simulate_cascade
+
+    nominal = simulate_cascade(base, controller="d-mpc", duration=0.25)
+    same = simulate_cascade(base, controller="d-mpc", duration=0.25, disturbance=PlantDisturbance())
+    assert np.array_equal(nominal.p, same.p) and np.array_equal(nominal.thrust, same.thrust)
+    windy = simulate_cascade(base, controller="d-mpc", duration=0.25,
+                             disturbance=PlantDisturbance(wind=(3.0, 0.0, 0.0), inner_delay=0.004))
+    # a constant push along +x: the vehicle ends up further along +x than the nominal one
+    assert windy.p[-1, 0] > nominal.p[-1, 0] + 1e-3
+
+
+def test_inner_delay_needs_the_cascade():
+    with pytest.raises(SweepError, match="inner_delay .*compute.cascade = true"):
+        parse_sweep({"base": "paper", "disturbance": {"inner_delay": 0.01},
+                     "compute": {"closed_loop": ["c-mpc"]}}, source="t.toml")
+    with pytest.raises(SweepError, match="inner_delay must be a number >= 0"):
+        parse_sweep({"base": "paper", "axes": {"disturbance.inner_delay": {"grid": [-0.01]}},
+                     "compute": {"closed_loop": ["c-mpc"], "cascade": True}}, source="t.toml").points()
+    spec = parse_sweep({"base": "paper", "axes": {"disturbance.inner_delay": {"grid": [0.0, 0.01]}},
+                        "compute": {"closed_loop": ["c-mpc"], "cascade": True}}, source="t.toml")
+    assert spec.disturbed and [p.disturbance["inner_delay"] for p in spec.points()] == [0.0, 0.01]
+
+
+@pytest.mark.slow
+def test_disturbed_cascade_points(base):
+    res = sweep_api(base, {"disturbance.thrust_gain": [1.0, 1.12]},
+                    compute={"certificate": False, "closed_loop": ["d-mpc"], "cascade": True},
+                    disturbance={"wind": [0.5, 0.0, 0.0], "inner_delay": 0.004}, engine="serial")
+    a, b = res.records
+    assert a["error"] is None and b["error"] is None
+    # the plant's thrust is reported (k_T times the commanded; the feedback lowers the command a little)
+    assert b["d-mpc.cascade.max_thrust"] > a["d-mpc.cascade.max_thrust"]
+    assert b["d-mpc.cascade.violated_certified"] == (
+        b["d-mpc.certified"] and not b["d-mpc.cascade.constraints_kept"])
+    assert a["d-mpc.cascade.rmse_combined"] != a["d-mpc.rmse_combined"]
+
+
+def test_cascade_metrics_report_the_plants_thrust():
+    from types import SimpleNamespace
+
+    from mpccert.sweep_engine import _closed_loop_metrics
+
+    run = SimpleNamespace(rmse=np.array([1.0, 2.0, 3.0]), rmse_combined=3.7, min_ball_margin=0.1,
+                          min_polytope_margin=0.1, min_thrust=10.0, max_thrust=44.0, fallbacks=0, inaccurate=0,
+                          checks=lambda: [], wall_s=1.0)
+    nominal = _closed_loop_metrics(run, "c.", T_max=45.2, delta=1.0)
+    assert nominal["c.max_thrust"] == 44.0 and nominal["c.constraints_kept"]
+    gained = _closed_loop_metrics(run, "c.", T_max=45.2, delta=1.0, thrust_gain=1.05)
+    assert gained["c.max_thrust"] == pytest.approx(46.2) and gained["c.min_thrust"] == pytest.approx(10.5)
+    assert not gained["c.constraints_kept"]  # 46.2 > T_max

@@ -16,6 +16,7 @@ MODULES = [
     "mpccert.model", "mpccert.layout", "mpccert.expressions", "mpccert.reference", "mpccert.trajectories", "mpccert.margin",
     "mpccert.polytope", "mpccert.ball", "mpccert.constraints", "mpccert.stability", "mpccert.certificate",
     "mpccert.rigorous", "mpccert.mpc", "mpccert.outcomes", "mpccert.simulate", "mpccert.study", "mpccert.scenario",
+    "mpccert._scenario_schema",
     "mpccert.report", "mpccert.plots", "mpccert.errors", "mpccert.citations", "mpccert.notation", "mpccert.repair",
 ]
 OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.claims", "mpccert.audit",

@@ -553,20 +553,15 @@ def closed_loop_tradeoff(
     tuple of ClosedLoopRow
         Sets in order, each with every initial error.
     """
-    from .certificate import certify
     from .mpc import TrackingMPC
     from .simulate import simulate_outer_loop
 
-    reference, margin, model = scenario.reference(), scenario.margin(), scenario.model()
-    o = scenario.values["outer_loop"]
-    settings = scenario.values["certificate"]
+    reference, margin = scenario.reference(), scenario.margin()
     errors = study_initial_errors(reference) if initial_errors is None else dict(initial_errors)
     out = []
     for name in sets:
         U = constraint_set_by_name(name)
-        cert = certify(model, margin, U, o["Q"], o["R"], o["horizon"], Q_layout=o["Q_layout"],
-                       mc_method=settings["mc_method"], kappa_fraction=settings["kappa_fraction"],
-                       lu_factor=settings["lu_factor"], theta_factor=settings["theta_factor"])
+        cert = scenario.certify_on(U)  # the scenario's model, margin, weights, horizon and settings
         for label, x0 in errors.items():
             x0 = np.asarray(x0, dtype=np.float64)
             mpc = TrackingMPC(cert, backend=backend)  # type: ignore[arg-type]

@@ -241,6 +241,25 @@ def test_controller_certificate_rejects_bad_input(paper):
     assert paper.controller_certificate("d-mpc", kappa_fraction=0.4).kappa != paper.controller_certificate("d-mpc").kappa
 
 
+def test_certify_on_is_certify_with_another_set(paper, paper_certificate):
+    """certify_on(U) keeps the scenario's design and settings; only U changes."""
+    from mpccert.polytope import cube, dodecahedron
+
+    same = paper.certify_on(dodecahedron())   # the paper scenario's own set: certify's numbers
+    np.testing.assert_array_equal(same.M_c, paper_certificate.M_c)
+    np.testing.assert_array_equal(same.rho_k, paper_certificate.rho_k)
+    assert same.u_max == paper_certificate.u_max and same is not paper_certificate
+    on_cube = paper.certify_on(cube())        # the D-MPC's certificate
+    d_mpc = paper.controller_certificate("d-mpc")
+    assert on_cube.polytope.name == "cube" and on_cube.u_max == d_mpc.u_max
+    np.testing.assert_array_equal(on_cube.rho_k, d_mpc.rho_k)
+    assert paper.certify_on(cube(), kappa_fraction=0.25).kappa == pytest.approx(0.5 * d_mpc.kappa)
+    with pytest.raises(ScenarioError, match="unknown certificate override"):
+        paper.certify_on(cube(), kapa_fraction=0.25)
+    with pytest.raises(InvalidParameterError, match="polytope must be a Polytope"):
+        paper.certify_on("cube")
+
+
 def test_simulate_starts_from_the_scenarios_initial_condition(paper):
     """Scenario.simulate is simulate_outer_loop on the controller's certificate, from [simulation]'s start."""
     from mpccert.mpc import TrackingMPC
@@ -279,14 +298,15 @@ def test_cascade_method_is_run_cascade_on_the_scenarios_objects(paper):
 
 
 def test_only_the_scenario_reads_its_table_and_imports_are_at_the_top():
-    """mpc.py never reads the scenario's dict; scenario.py and mpc.py import at module level only."""
+    """mpc.py and study.py never read the scenario's dict; the scenario modules and mpc.py import at the top only."""
     import ast
 
     import mpccert
 
     root = Path(mpccert.__file__).parent
-    assert ".values[" not in (root / "mpc.py").read_text(encoding="utf-8")
-    for name in ("scenario.py", "mpc.py", "outcomes.py"):
+    for name in ("mpc.py", "study.py"):
+        assert ".values" not in (root / name).read_text(encoding="utf-8"), name
+    for name in ("scenario.py", "_scenario_schema.py", "mpc.py", "outcomes.py"):
         tree = ast.parse((root / name).read_text(encoding="utf-8"))
         local = [
             (node.name, sub.lineno)

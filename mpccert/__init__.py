@@ -44,7 +44,7 @@ from .report import Report, write_report
 from .rigorous import RigorousProof
 from .scenario import Scenario, load_scenario, paper_scenario
 from .simulate import SimulationResult, simulate_outer_loop
-from .sweep import PlantDisturbance, SweepResult, load_sweep, sweep
+from .sweeps import PlantDisturbance, SweepResult, load_sweep, sweep
 from .trajectories import PolynomialReference
 
 __version__ = "0.1.0"

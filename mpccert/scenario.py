@@ -116,7 +116,8 @@ class Scenario:
                 out[section] = {k: plain(v) for k, v in table.items() if v is not None}
         return out
 
-    def updated(self, changes: dict[str, Any], *, source: str | None = None) -> "Scenario":
+    def updated(self, changes: dict[str, Any], *, source: str | None = None,
+                prebuilt: Callable[["Scenario"], None] | None = None) -> "Scenario":
         """A new, re-validated scenario with some values replaced.
 
         Parameters
@@ -126,6 +127,8 @@ class Scenario:
             exist in :data:`SCHEMA`.
         source : str, optional
             Label of the new scenario; default ``"<source> (modified)"``.
+        prebuilt : callable, optional
+            Passed to :func:`parse_scenario`.
 
         Examples
         --------
@@ -140,7 +143,7 @@ class Scenario:
                 raise ScenarioError(f"unknown scenario key {dotted!r}; see mpccert.scenario.SCHEMA.")
             table = data if section == "" else data.setdefault(section, {})
             table[key] = list(value) if isinstance(value, tuple) else value
-        return parse_scenario(data, source=source or f"{self.source} (modified)")
+        return parse_scenario(data, source=source or f"{self.source} (modified)", prebuilt=prebuilt)
 
     def _once(self, key: str, build: Callable[[], Any], label: str) -> Any:
         if key not in self._cache:
@@ -176,29 +179,34 @@ class Scenario:
                 f"have {nodes} expression nodes, times {n} sampling intervals = {n * nodes} (the cap is "
                 f"{MAX_MARGIN_WORK}). Simplify the expressions or shorten the run."
             )
-        grid = np.linspace(0.0, n * o["h"], min(4 * n + 1, MAX_GRID_POINTS))
-        try:
-            for k in range(5):
-                ref.derivative(k, grid)
-        except ExpressionError as exc:
-            raise ScenarioError(f"{self.source}: reference.position: {exc}") from exc
-        try:
-            for quantity in (ref.yaw, ref.yaw_rate, ref.yaw_acceleration):
-                quantity(grid)
-        except ExpressionError as exc:
-            raise ScenarioError(f"{self.source}: reference.yaw: {exc}") from exc
-        try:
-            with np.errstate(all="ignore"):
-                traj = ref.trajectory(grid, vehicle)
-        except MpcCertError as exc:
-            raise ScenarioError(f"{self.source}: reference: {exc}") from exc
-        bad = ~np.all(np.isfinite(traj.torque), axis=1) | ~np.all(np.isfinite(traj.angular_velocity), axis=1)
-        if np.any(bad):
-            t_bad = float(grid[int(np.argmax(bad))])
-            raise ScenarioError(
-                f"{self.source}: reference: the body rate or the torque of the reference is not finite at "
-                f"t = {t_bad!r}. Change reference.position or reference.yaw."
-            )
+        # "reference_checked": the grid check below passed for these values; a sweep's object pool
+        # (mpccert._sweep_pool) sets it for a scenario whose reference, vehicle, duration, h and
+        # horizon equal those of one it already validated, since the check depends on nothing else
+        if not self._cache.get("reference_checked"):
+            grid = np.linspace(0.0, n * o["h"], min(4 * n + 1, MAX_GRID_POINTS))
+            try:
+                for k in range(5):
+                    ref.derivative(k, grid)
+            except ExpressionError as exc:
+                raise ScenarioError(f"{self.source}: reference.position: {exc}") from exc
+            try:
+                for quantity in (ref.yaw, ref.yaw_rate, ref.yaw_acceleration):
+                    quantity(grid)
+            except ExpressionError as exc:
+                raise ScenarioError(f"{self.source}: reference.yaw: {exc}") from exc
+            try:
+                with np.errstate(all="ignore"):
+                    traj = ref.trajectory(grid, vehicle)
+            except MpcCertError as exc:
+                raise ScenarioError(f"{self.source}: reference: {exc}") from exc
+            bad = ~np.all(np.isfinite(traj.torque), axis=1) | ~np.all(np.isfinite(traj.angular_velocity), axis=1)
+            if np.any(bad):
+                t_bad = float(grid[int(np.argmax(bad))])
+                raise ScenarioError(
+                    f"{self.source}: reference: the body rate or the torque of the reference is not finite at "
+                    f"t = {t_bad!r}. Change reference.position or reference.yaw."
+                )
+            self._cache["reference_checked"] = True
         self.attitude_gains()
         self.initial_condition()
 
@@ -462,6 +470,7 @@ class Scenario:
         gains: AttitudeGains | None = None,
         backend: Backend = "fast",
         solver_settings: Mapping[str, Any] | None = None,
+        disturbance: Any = None,
     ) -> CascadeResult:
         """Simulate the full cascade (rigid body, inner loop, MPC) under one of the paper's controllers.
 
@@ -484,6 +493,9 @@ class Scenario:
             MPC back end.
         solver_settings : mapping, optional
             Passed to :class:`~mpccert.mpc.TrackingMPC`.
+        disturbance : PlantDisturbance, optional
+            A disturbed plant (:class:`mpccert.sweeps.PlantDisturbance`); see
+            :func:`~mpccert.cascade.run_cascade`.
 
         Returns
         -------
@@ -498,6 +510,7 @@ class Scenario:
             self.initial_condition() if initial is None else initial,
             gains=self.attitude_gains() if gains is None else gains, steps=steps,
             substeps=self.rk4_substeps() if substeps is None else substeps, max_turn=max_turn, controller=controller,
+            disturbance=disturbance,
         )
 
 
@@ -510,13 +523,20 @@ def controller_certificate(scenario: Scenario, controller: str, **overrides: Any
     return scenario.controller_certificate(controller, **overrides)
 
 
-def parse_scenario(data: dict[str, Any], *, source: str = "<memory>", base_dir: str | Path | None = None) -> Scenario:
+def parse_scenario(data: dict[str, Any], *, source: str = "<memory>", base_dir: str | Path | None = None,
+                   prebuilt: Callable[[Scenario], None] | None = None) -> Scenario:
     """Validate a scenario given as a dict (the parsed TOML) and fill in defaults.
 
     ``base_dir`` is the directory a relative ``reference.file`` is read from (:func:`load_scenario`
     passes the scenario file's directory; default: the current directory).  The path is stored
     resolved (absolute), so :meth:`Scenario.updated` and :meth:`Scenario.to_dict` keep pointing at
     the same file.
+
+    ``prebuilt(scenario)``, if given, is called after the values are checked and before the
+    objects are built and validated; it may put into ``scenario._cache`` objects the caller built
+    earlier *from the same inputs* (the sweep's per-worker pool, :mod:`mpccert._sweep_pool`), so
+    that the reference's lambdified functions are not rebuilt for every sweep point.  The
+    validation itself still runs on them.
 
     Raises
     ------
@@ -526,6 +546,8 @@ def parse_scenario(data: dict[str, Any], *, source: str = "<memory>", base_dir: 
     """
     values = validated_values(data, source, base_dir)
     scenario = Scenario(values, source)
+    if prebuilt is not None:
+        prebuilt(scenario)
     scenario._validate()
     return scenario
 

@@ -15,8 +15,8 @@ DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
 MODULES = [
     "mpccert.layout", "mpccert.model", "mpccert.reference", "mpccert.margin", "mpccert.polytope",
     "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.mpc", "mpccert.simulate",
-    "mpccert.scenario", "mpccert._scenario_schema", "mpccert.study", "mpccert.citations", "mpccert.claims", "mpccert.notation", "mpccert.repair",
-    "mpccert.trajectories",
+    "mpccert.scenario", "mpccert._scenario_schema", "mpccert.study", "mpccert.citations", "mpccert.claims",
+    "mpccert.notation", "mpccert.repair", "mpccert.trajectories", "mpccert.waypoints", "mpccert.samples",
 ]
 
 
@@ -65,7 +65,8 @@ def test_public_namespace_is_deliberate():
     assert all(hasattr(mpccert, n) for n in exported)
     assert inspect.isfunction(mpccert.audit)
     # every error class of mpccert lives in mpccert.errors and is exported at the top
-    for mod_name in ("mpccert.cascade", "mpccert.sweep", "mpccert.scenario", "mpccert.mpc", "mpccert.reference"):
+    for mod_name in ("mpccert.cascade", "mpccert.sweeps", "mpccert.sweep_spec", "mpccert.sweep_engine",
+                     "mpccert.sweep_store", "mpccert.scenario", "mpccert.mpc", "mpccert.reference"):
         mod = importlib.import_module(mod_name)
         for obj in vars(mod).values():
             if inspect.isclass(obj) and issubclass(obj, BaseException) and obj.__module__ == mod_name:

@@ -17,7 +17,7 @@ MODULES = [
     "mpccert.waypoints", "mpccert.samples", "mpccert.margin",
     "mpccert.polytope", "mpccert.ball", "mpccert.constraints", "mpccert.stability", "mpccert.certificate",
     "mpccert.rigorous", "mpccert.mpc", "mpccert.outcomes", "mpccert.simulate", "mpccert.study", "mpccert.scenario",
-    "mpccert._scenario_schema",
+    "mpccert._scenario_schema", "mpccert._scenario_reference",
     "mpccert.report", "mpccert.plots", "mpccert.errors", "mpccert.citations", "mpccert.notation", "mpccert.repair",
 ]
 OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.claims", "mpccert.audit",

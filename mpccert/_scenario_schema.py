@@ -12,12 +12,14 @@ defined here (import them from there).  What lives where:
   covers the run (``_check_reference_covers``), and
   :func:`validated_values`, which turns parsed TOML into the validated
   ``{section: {key: value}}`` table;
+* ``mpccert._scenario_reference``: the reference object built from a
+  validated ``[reference]`` section, and the note on it;
 * :mod:`mpccert.scenario`: :class:`~mpccert.scenario.Scenario`, the typed
   facade that builds the library's objects from that table and runs the
   flows, and the loaders (``parse_scenario``, ``load_scenario``,
   ``paper_scenario``).
 
-Nothing outside these two modules reads the table.
+Nothing outside these three modules reads the table.
 """
 
 from __future__ import annotations

@@ -22,12 +22,13 @@ the table.  The CLI and the report call the same methods.
 
 What lives where: this module holds :class:`Scenario` (the typed facade),
 the loaders (:func:`parse_scenario`, :func:`load_scenario`,
-:func:`paper_scenario`, :func:`bundled_text`), the building of the reference
-(:func:`build_reference`, :func:`reference_note`) and
-:func:`controller_certificate`; the schema tables (:data:`SCHEMA`,
-:data:`REFERENCE_KEYS`, :data:`BUNDLED`, the caps ``MAX_*``), the conversion
-of TOML values and their validation live in the private
-``mpccert._scenario_schema`` and are re-exported here.
+:func:`paper_scenario`, :func:`bundled_text`) and
+:func:`controller_certificate`.  Re-exported here from two private
+modules: the schema tables (:data:`SCHEMA`, :data:`REFERENCE_KEYS`,
+:data:`BUNDLED`, the caps ``MAX_*``), the conversion of TOML values and their
+validation from ``mpccert._scenario_schema``; the building of the reference
+from its section (:func:`build_reference`) and :func:`reference_note` from
+``mpccert._scenario_reference``.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ from .mpc import ALL_CONTROLLERS, Backend, TrackingMPC
 from .polytope import Polytope, cube
 from .quadrotor import QuadrotorParameters, RigidBodyState, yaw_rotation
 from .reference import FlatReference
+from ._scenario_reference import build_reference, reference_note  # re-exported (see the docstring)
 from ._scenario_schema import (  # the schema, its conversion and validation; re-exported (see the docstring)
     _REQUIRED, BUNDLED, H_OVER_GAMMA, KAPPA_FRACTION_MIN, MAX_GRID_POINTS, MAX_HORIZON, MAX_INTERVALS,
     MAX_MARGIN_WORK, MAX_RK4_STEPS, MAX_SUBSTEPS, REFERENCE_KEYS, SCHEMA, _check_matrix, _check_reference,
@@ -587,76 +589,3 @@ def bundled_text(name: str) -> str:
 def paper_scenario(name: str = "paper") -> Scenario:
     """The bundled scenario ``name`` (default: the paper's case study)."""
     return parse_scenario(tomllib.loads(bundled_text(name)), source=f"bundled:{name}")
-
-
-def build_reference(ref: dict[str, Any], *, g: float, drag: Any) -> Any:
-    """Build the reference of a validated ``[reference]`` section (see :data:`REFERENCE_KEYS`).
-
-    Raises
-    ------
-    MpcCertError
-        From the reference kind, with a message that names the argument (the key of the section).
-    """
-    kind = ref["kind"]
-    yaw = ref["yaw"]
-    if kind == "expressions":
-        return FlatReference(ref["position"], yaw, g=g, drag=drag)
-    # the default heading "0" of a piecewise kind is the zero polynomial (no expression to compile);
-    # with yaw_coefficients / yaw_waypoints a yaw expression other than the default is a conflict
-    yaw = None if yaw == SCHEMA["reference"]["yaw"].default else yaw
-    try:
-        if kind == "polynomial":
-            return PolynomialReference.from_segments(
-                ref["durations"], ref["coefficients"], ref["yaw_coefficients"], yaw=yaw, g=g, drag=drag,
-                periodic=ref["closed"],
-            )
-        if kind == "waypoints":
-            return PolynomialReference.from_waypoints(
-                ref["waypoints"], ref["durations"], yaw=yaw, yaw_waypoints=ref["yaw_waypoints"],
-                closed=ref["closed"], g=g, drag=drag,
-            )
-    except InvalidParameterError as exc:   # the messages start with the key: "reference." + message
-        raise ScenarioError(str(exc)) from exc
-    try:
-        t, p, psi = read_samples(ref["file"])
-        return PolynomialReference.from_samples(t, p, psi, degree=ref["degree"], g=g, drag=drag)
-    except InvalidParameterError as exc:
-        key = "degree" if str(exc).startswith("degree") else "file"
-        raise ScenarioError(f"{key}: {exc}") from exc
-
-
-def reference_note(scenario: "Scenario") -> str | None:
-    """One line on a non-expression reference: its kind, span, what it does after its end, the fit.
-
-    ``None`` for ``kind = "expressions"`` (their output is unchanged).  Says when the run is longer
-    than the trajectory and the final point is held at rest (or the closed course repeated).
-    """
-    ref = scenario.reference()
-    kind = getattr(ref, "kind", None)
-    if kind is None:
-        return None
-    o = scenario.values["outer_loop"]
-    needed = scenario.values[""]["duration"] + o["horizon"] * o["h"]
-    parts = [f"{kind}, {ref.segments} segment{'s' if ref.segments != 1 else ''} of degree {ref.degree}, "
-             f"t in [0, {ref.end_time:g}] s"]
-    if ref.waypoints is not None:
-        parts.append(f"minimum snap through {len(ref.waypoints)} waypoints")
-    fit = ref.fit
-    if fit is not None:
-        parts.append(
-            f"{fit.samples} samples, spline fit residual {fit.max_residual:.2g} m, every-other-sample check "
-            f"{fit.half_position_difference:.2g} m / {fit.half_acceleration_difference:.2g} m/s^2"
-        )
-        if fit.sparse:
-            parts.append(
-                f"THE SAMPLES ARE TOO SPARSE for the requested smoothness (the acceleration is resolved only to "
-                f"{fit.half_acceleration_difference:.2g} m/s^2 > {fit.sparse_tol:g} g): the thrust, the attitude and "
-                f"the body rates of this reference are not those of the logged flight; log at a higher rate"
-            )
-    if needed > ref.end_time:
-        if ref.periodic:
-            parts.append(f"the run ({needed:g} s with the horizon) repeats the closed course")
-        else:
-            parts.append(f"the run ({needed:g} s with the horizon) holds the final point at rest after {ref.end_time:g} s")
-    parts.append("thrust margin from exact segment minima")
-    return "; ".join(parts)

@@ -15,8 +15,9 @@ DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
 MODULES = [
     "mpccert.layout", "mpccert.model", "mpccert.reference", "mpccert.margin", "mpccert.polytope",
     "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.mpc", "mpccert.simulate",
-    "mpccert.scenario", "mpccert._scenario_schema", "mpccert.study", "mpccert.citations", "mpccert.claims",
-    "mpccert.notation", "mpccert.repair", "mpccert.trajectories", "mpccert.waypoints", "mpccert.samples",
+    "mpccert.scenario", "mpccert._scenario_schema", "mpccert._scenario_reference", "mpccert.study",
+    "mpccert.citations", "mpccert.claims", "mpccert.notation", "mpccert.repair", "mpccert.trajectories",
+    "mpccert.waypoints", "mpccert.samples",
 ]
 
 

@@ -306,7 +306,7 @@ def test_only_the_scenario_reads_its_table_and_imports_are_at_the_top():
     root = Path(mpccert.__file__).parent
     for name in ("mpc.py", "study.py"):
         assert ".values" not in (root / name).read_text(encoding="utf-8"), name
-    for name in ("scenario.py", "_scenario_schema.py", "mpc.py", "outcomes.py"):
+    for name in ("scenario.py", "_scenario_schema.py", "_scenario_reference.py", "mpc.py", "outcomes.py"):
         tree = ast.parse((root / name).read_text(encoding="utf-8"))
         local = [
             (node.name, sub.lineno)

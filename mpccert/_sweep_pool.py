@@ -55,7 +55,7 @@ def dep_key(scenario: Scenario, what: str) -> str:
     """The pool key of ``what`` (``"reference"``, ...) for ``scenario``: the object's name and its inputs."""
     vals = []
     for section, key in DEPENDS[what]:
-        vals.append(scenario.values[section] if key is None else scenario.values[section][key])
+        vals.append(dict(scenario.section(section)) if key is None else scenario.section(section)[key])
     return what + ":" + _canonical(vals)
 
 

@@ -223,10 +223,7 @@ def build_blocks(
         _Heading("Scenario"),
         _Table(
             ("key", "value"),
-            tuple(
-                (f"{sec + '.' if sec else ''}{k}", str(v))
-                for sec, table in scenario.values.items() for k, v in table.items()
-            ),
+            tuple((k, str(v)) for k, v in scenario.rows()),
         ),
         _Heading("The h/γ condition (Theorem 2)"),
         _Para(f"min_k ρ(k+1)/ρ(k) = {hg.min_ratio:.6g} at k = {hg.worst_k} (t = {hg.worst_k * cert.model.h:g} s) "

@@ -39,6 +39,7 @@ from functools import cached_property
 from importlib import resources
 from os import PathLike
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -100,6 +101,21 @@ class Scenario:
             return self.values[section][key]
         except KeyError:
             raise KeyError(f"no scenario key {dotted!r}") from None
+
+    def section(self, name: str) -> Mapping[str, Any]:
+        """A read-only view of one section's resolved values (``""``: the top-level keys).
+
+        For code that must key on a whole section's values (the sweep's object pool);
+        everything else asks the typed accessors.
+        """
+        try:
+            return MappingProxyType(self.values[name])
+        except KeyError:
+            raise KeyError(f"no scenario section {name!r}") from None
+
+    def rows(self) -> tuple[tuple[str, Any], ...]:
+        """Every resolved key as ``(dotted key, value)``, in schema order (for listings such as the report's)."""
+        return tuple((f"{sec + '.' if sec else ''}{k}", v) for sec, table in self.values.items() for k, v in table.items())
 
     @property
     def name(self) -> str:

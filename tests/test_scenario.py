@@ -298,14 +298,20 @@ def test_cascade_method_is_run_cascade_on_the_scenarios_objects(paper):
 
 
 def test_only_the_scenario_reads_its_table_and_imports_are_at_the_top():
-    """mpc.py and study.py never read the scenario's dict; the scenario modules and mpc.py import at the top only."""
+    """No module but the scenario's own reads its table; the scenario modules and mpc.py import at the top only."""
     import ast
 
     import mpccert
 
     root = Path(mpccert.__file__).parent
-    for name in ("mpc.py", "study.py"):
-        assert ".values" not in (root / name).read_text(encoding="utf-8"), name
+    import re
+
+    readers = re.compile(r"\.values\[|scenario\.values|\.values\.items\(\)")
+    own = {"scenario.py", "_scenario_schema.py", "_scenario_reference.py"}
+    for path in sorted(root.glob("*.py")):
+        if path.name not in own:
+            assert not readers.search(path.read_text(encoding="utf-8")), path.name
+    assert readers.search((root / "scenario.py").read_text(encoding="utf-8"))  # the pattern can match
     for name in ("scenario.py", "_scenario_schema.py", "_scenario_reference.py", "mpc.py", "outcomes.py"):
         tree = ast.parse((root / name).read_text(encoding="utf-8"))
         local = [

@@ -15,9 +15,12 @@ HERE = Path(__file__).resolve().parent
 MODULES = [
     "mpccert.model", "mpccert.layout", "mpccert.expressions", "mpccert.reference", "mpccert.trajectories",
     "mpccert.waypoints", "mpccert.samples", "mpccert.margin", "mpccert.hgamma",
+    "mpccert._interval_extrema",
     "mpccert.polytope", "mpccert.polytope_core", "mpccert.inscribed", "mpccert.ball",
     "mpccert.constraints", "mpccert.stability", "mpccert.certificate",
-    "mpccert.rigorous", "mpccert.mpc", "mpccert.outcomes", "mpccert.simulate", "mpccert.study", "mpccert.scenario",
+    "mpccert.rigorous", "mpccert.mpc", "mpccert._mpc_backends", "mpccert.outcomes", "mpccert.simulate",
+    "mpccert.study", "mpccert.scenario",
+    "mpccert._scenario_schema", "mpccert._scenario_reference",
     "mpccert.report", "mpccert.plots", "mpccert.errors", "mpccert.citations", "mpccert.notation", "mpccert.repair",
 ]
 OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.claims", "mpccert.audit",

@@ -15,7 +15,8 @@ HERE = Path(__file__).resolve().parent
 MODULES = [
     "mpccert.model", "mpccert.layout", "mpccert.expressions", "mpccert.reference", "mpccert.trajectories", "mpccert.margin",
     "mpccert.polytope", "mpccert.ball", "mpccert.constraints", "mpccert.stability", "mpccert.certificate",
-    "mpccert.rigorous", "mpccert.mpc", "mpccert.outcomes", "mpccert.simulate", "mpccert.study", "mpccert.scenario",
+    "mpccert.check", "mpccert.float_checks", "mpccert.certificate_result", "mpccert.rigorous", "mpccert.arb_linalg",
+    "mpccert.rigorous_matrices", "mpccert.rigorous_rho", "mpccert.mpc", "mpccert.outcomes", "mpccert.simulate", "mpccert.study", "mpccert.scenario",
     "mpccert.report", "mpccert.plots", "mpccert.errors", "mpccert.citations", "mpccert.notation", "mpccert.repair",
 ]
 OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.claims", "mpccert.audit",
@@ -47,6 +48,12 @@ def build() -> tuple[str, list[str]]:
             problems.append(f"{name}: no module docstring")
         for attr in getattr(mod, "__all__", []):
             obj = getattr(mod, attr)
+            home = getattr(obj, "__module__", name)
+            if (home != name and home in MODULES + OPTIONAL
+                    and attr in getattr(importlib.import_module(home), "__all__", [])):
+                # a name re-exported from the module that now holds it: documented once, there
+                out += [f"- `{attr}` — re-exported from `{home}`, documented there", ""]
+                continue
             if inspect.isclass(obj) or inspect.isfunction(obj):
                 doc = inspect.getdoc(obj)
                 if not doc:

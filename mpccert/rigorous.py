@@ -53,275 +53,77 @@ What is proved, and about which matrices (docs/theory.md, section
   condition at ``k`` is proved when :math:`\underline\rho(k+1) >
   c\,\bar\rho(k)` and refuted when :math:`\bar\rho(k+1) < c\,\underline\rho(k)`,
   :math:`c = e^{-h/\gamma}(1+h/\gamma)` enclosed.
+
+Where it lives: this module holds the proof record :class:`RigorousProof`
+and :func:`rigorous_checks` (every check proved, in the order and with the
+keys of the float certificate); the ball-arithmetic primitives are in
+:mod:`mpccert.arb_linalg`, the exact plant, :math:`\hat M_c` and the proved
+set-up values in :mod:`mpccert.rigorous_matrices`, the thrust-margin part
+(Lemma 4, the h/γ condition) in :mod:`mpccert.rigorous_rho`.  Every name is
+re-exported here.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
-from fractions import Fraction
-from typing import Any, Iterator, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import numpy.typing as npt
 
+from .arb_linalg import (  # noqa: F401 - re-exported: these names lived here
+    DEFAULT_PRECISION,
+    _am,
+    _eye,
+    _flint,
+    _fmpq,
+    _fro,
+    _hi,
+    _is_pd,
+    _iv,
+    _lmax,
+    _lmin,
+    _lo,
+    _max_abs_lower,
+    _max_rad,
+    _mid,
+    _precision,
+    _sym_mid,
+    _trace_lower_radius,
+)
 from .ball import is_ball
+from .check import Check
+from .rigorous_matrices import (  # noqa: F401 - re-exported: these names lived here
+    _exact_generator,
+    _exact_left_rows,
+    _mc_hat,
+    _q_to_arb,
+    _structure,
+    plant_enclosure,
+    product_upper,
+    projected_mc,
+    saturation_level,
+    theta_min_upper,
+)
+from .rigorous_rho import (  # noqa: F401 - re-exported: these names lived here
+    _check_rho,
+    _coefficient_balls,
+    _constants,
+    _down,
+    _hgamma,
+    _iv_div_pos,
+    _iv_mul_pos,
+    _r_ball,
+    _term,
+    _up,
+    rho_star_enclosure,
+)
 
 __all__ = ["RigorousProof", "DEFAULT_PRECISION", "plant_enclosure", "rho_star_enclosure", "rigorous_checks"]
 
 FloatArray = npt.NDArray[np.float64]
-
-DEFAULT_PRECISION = 128
-"""Working precision [bits] of the ball arithmetic (Arb's ``ctx.prec``).
-
-128 bits make the enclosures of the paper's quantities about 1e-30 wide, so
-that a check is undecided only when its margin is that close to zero (or
-when the enclosure of :math:`\\rho(j)` is wide).  At 53 bits the enclosures
-are as wide as the round-off of a careful float computation.
-"""
-
-
-def _flint() -> Any:
-    try:
-        import flint
-    except ImportError as exc:  # pragma: no cover - python-flint is a dependency
-        raise ImportError(
-            "the rigorous certificate needs python-flint (pip install python-flint)."
-        ) from exc
-    return flint
-
-
-@contextmanager
-def _precision(bits: int) -> Iterator[None]:
-    flint = _flint()
-    old = flint.ctx.prec
-    flint.ctx.prec = int(bits)
-    try:
-        yield
-    finally:
-        flint.ctx.prec = old
-
-
-# ------------------------------------------------------------------ helpers
-
-
-def _lo(x: Any) -> float:
-    """The largest float certainly <= every point of the ball ``x`` (-inf if unbounded)."""
-    arb = _flint().arb
-    if not x.is_finite():
-        return -math.inf
-    f = float(x.lower())
-    while not arb(f) <= x:
-        f = math.nextafter(f, -math.inf)
-    return f
-
-
-def _hi(x: Any) -> float:
-    """The smallest float certainly >= every point of the ball ``x`` (+inf if unbounded)."""
-    arb = _flint().arb
-    if not x.is_finite():
-        return math.inf
-    f = float(x.upper())
-    while not arb(f) >= x:
-        f = math.nextafter(f, math.inf)
-    return f
-
-
-def _iv(lo: float, hi: float) -> Any:
-    """A ball containing the interval [lo, hi] (an unbounded one if either end is not finite)."""
-    arb = _flint().arb
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        return arb("nan")
-    return arb(lo).union(arb(hi))
-
-
-def _am(X: Any) -> Any:
-    """An ``arb_mat`` with the exact values of a float matrix."""
-    flint = _flint()
-    X = np.atleast_2d(np.asarray(X, dtype=np.float64))
-    return flint.arb_mat([[flint.arb(float(v)) for v in row] for row in X])
-
-
-def _mid(M: Any) -> FloatArray:
-    return np.array([[float(M[i, j].mid()) for j in range(M.ncols())] for i in range(M.nrows())])
-
-
-def _max_rad(M: Any) -> float:
-    return max(float(M[i, j].rad()) for i in range(M.nrows()) for j in range(M.ncols()))
-
-
-def _eye(n: int) -> Any:
-    flint = _flint()
-    M = flint.arb_mat(n, n)
-    for i in range(n):
-        M[i, i] = 1
-    return M
-
-
-def _fro(M: Any) -> Any:
-    """Frobenius norm of a ball matrix (a ball)."""
-    arb = _flint().arb
-    s = arb(0)
-    for i in range(M.nrows()):
-        for j in range(M.ncols()):
-            s += M[i, j] ** 2
-    return s.sqrt()
-
-
-def _max_abs_lower(M: Any) -> float:
-    """A lower bound of the largest absolute entry, hence of the 2-norm."""
-    return max(max(_lo(abs(M[i, j])), 0.0) for i in range(M.nrows()) for j in range(M.ncols()))
-
-
-def _is_pd(S: Any) -> bool:
-    """True only if every symmetric matrix in the balls of ``S`` is positive definite.
-
-    A Cholesky factorisation in ball arithmetic on the lower triangle (the
-    exact matrix is symmetric, so the ``(i, j)`` and ``(j, i)`` balls both
-    contain its entry and are intersected); every pivot must be certainly
-    positive.  Exact arithmetic on any matrix in the balls runs inside the
-    balls, so its pivots are positive too.
-    """
-    n = S.nrows()
-    a = [[None] * n for _ in range(n)]
-    for i in range(n):
-        for j in range(i + 1):
-            x, y = S[i, j], S[j, i]
-            a[i][j] = x.intersection(y) if x.overlaps(y) else x
-            if not x.overlaps(y):
-                return False  # not the enclosure of a symmetric matrix
-    L = [[None] * n for _ in range(n)]
-    for j in range(n):
-        s = a[j][j]
-        for k in range(j):
-            s = s - L[j][k] * L[j][k]
-        if not s > 0:
-            return False
-        d = s.sqrt()
-        L[j][j] = d
-        for i in range(j + 1, n):
-            t = a[i][j]
-            for k in range(j):
-                t = t - L[i][k] * L[j][k]
-            L[i][j] = t / d
-    return True
-
-
-def _sym_mid(S: Any) -> FloatArray:
-    m = _mid(S)
-    return 0.5 * (m + m.T)
-
-
-def _lmin(S: Any) -> tuple[float, float]:
-    r"""A rigorous enclosure ``(lo, hi)`` of :math:`\lambda_{\min}` of the symmetric matrix in the balls ``S``.
-
-    ``hi`` is the Rayleigh quotient of the float eigenvector (in balls);
-    ``lo`` is the largest trial shift :math:`\mu` below the float eigenvalue
-    for which :math:`S - \mu I` is proved positive definite (-inf if none is).
-    """
-    arb = _flint().arb
-    n = S.nrows()
-    m = _sym_mid(S)
-    if not np.all(np.isfinite(m)):
-        return -math.inf, math.inf
-    w, U = np.linalg.eigh(m)
-    lam, v = float(w[0]), U[:, 0]
-    va = _am(v.reshape(-1, 1))
-    rq = (va.transpose() * S * va)[0, 0] / (va.transpose() * va)[0, 0]
-    hi = _hi(rq)
-    # The Rayleigh quotient is within O(eps^2) of the eigenvalue: shifts just below it are tried first.
-    center = float(rq.mid()) if rq.is_finite() else lam
-    scale = max(float(np.max(np.abs(w))), np.finfo(float).tiny)
-    trials = [center - r * scale for r in (1e-17, 1e-15, 1e-13, 1e-11, 1e-9, 1e-7, 1e-5, 1e-3, 1e-1)]
-    if lam > 0:
-        trials += [lam * (1 - 1e-6), lam * 0.5, 0.0]
-    trials = sorted({t for t in trials if t <= hi}, reverse=True)
-    eye = _eye(n)
-    for mu in trials:
-        if _is_pd(S - eye * arb(mu)):
-            return float(mu), hi
-    return -math.inf, hi
-
-
-def _lmax(S: Any) -> tuple[float, float]:
-    lo, hi = _lmin(-S)
-    return -hi, -lo
-
-
-def _fmpq(x: float) -> Any:
-    return _flint().fmpq(*Fraction(float(x)).as_integer_ratio())
-
-
-# ------------------------------------------------------------------ the plant
-
-
-def _exact_generator(model: Any) -> tuple[Any, Any]:
-    """The continuous-time A (12x12) and B (12x3) in exact rationals (``fmpq_mat``)."""
-    flint = _flint()
-    n, m = 12, 3
-    A = flint.fmpq_mat(n, n)
-    B = flint.fmpq_mat(n, m)
-    inv_g = 1 / _fmpq(model.gamma)
-    for i in range(3):
-        A[i, 3 + i] = 1
-        A[3 + i, 3 + i] = -_fmpq(model.drag[i])
-        A[3 + i, 6 + i] = 1
-        A[6 + i, 6 + i] = -inv_g
-        A[6 + i, 9 + i] = inv_g
-        A[9 + i, 9 + i] = -inv_g
-        B[9 + i, i] = inv_g
-    return A, B
-
-
-def _exact_left_rows(model: Any) -> Any:
-    """L (3x12): per axis w = [1, 1/d, gamma/d, gamma/d] on [p v a_d eta], exact."""
-    flint = _flint()
-    L = flint.fmpq_mat(3, 12)
-    g = _fmpq(model.gamma)
-    for i in range(3):
-        d = _fmpq(model.drag[i])
-        L[i, i] = 1
-        L[i, 3 + i] = 1 / d
-        L[i, 6 + i] = g / d
-        L[i, 9 + i] = g / d
-    return L
-
-
-def _q_to_arb(M: Any) -> Any:
-    flint = _flint()
-    return flint.arb_mat([[flint.arb(M[i, j]) for j in range(M.ncols())] for i in range(M.nrows())])
-
-
-def plant_enclosure(model: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[Any, Any]:
-    r"""Ball enclosures of :math:`A_d` and :math:`B_d` of an :class:`~mpccert.model.OuterLoopModel`.
-
-    ``arb_mat.exp`` of :math:`\begin{bmatrix}A & B\\0 & 0\end{bmatrix}h`,
-    built in ball arithmetic from ``model.h``, ``model.gamma`` and
-    ``model.drag`` (the exact reals these floats denote).
-
-    Returns
-    -------
-    A_d, B_d : flint.arb_mat
-        (12, 12) and (12, 3), valid at the precision ``prec``.
-    """
-    flint = _flint()
-    with _precision(prec):
-        Aq, Bq = _exact_generator(model)
-        aug = flint.arb_mat(15, 15)
-        h = flint.arb(float(model.h))
-        for i in range(12):
-            for j in range(12):
-                if Aq[i, j] != 0:
-                    aug[i, j] = flint.arb(Aq[i, j]) * h
-            for j in range(3):
-                if Bq[i, j] != 0:
-                    aug[i, 12 + j] = flint.arb(Bq[i, j]) * h
-        phi = aug.exp()
-        A = flint.arb_mat([[phi[i, j] for j in range(12)] for i in range(12)])
-        B = flint.arb_mat([[phi[i, 12 + j] for j in range(3)] for i in range(12)])
-    return A, B
 
 
 # ------------------------------------------------------------------ the proof record
@@ -411,152 +213,6 @@ class RigorousProof:
         return out
 
 
-# ------------------------------------------------------------------ rho
-
-
-def _check_rho(lower: Any, upper: Any) -> tuple[FloatArray, FloatArray]:
-    from .errors import InvalidParameterError
-
-    lo = np.asarray(lower, dtype=np.float64)
-    hi = np.asarray(upper, dtype=np.float64)
-    if lo.ndim != 1 or lo.shape != hi.shape or lo.size < 2:
-        raise InvalidParameterError(
-            f"rho_lower and rho_upper must be 1-D arrays of the same length >= 2; got shapes {lo.shape} and {hi.shape}."
-        )
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        raise InvalidParameterError("rho_lower and rho_upper must be finite.")
-    bad = np.flatnonzero(lo > hi)
-    if bad.size:
-        j = int(bad[0])
-        raise InvalidParameterError(
-            f"rho_lower must not exceed rho_upper; at j = {j}: {lo[j]!r} > {hi[j]!r}."
-        )
-    return lo, hi
-
-
-def _coefficient_balls(h_over_gamma_num: Any) -> tuple[Any, Any, Any, Any]:
-    """(alpha, alpha + beta, 1 - alpha, 1 - alpha - beta) as balls for the exact r = h/gamma."""
-    r = h_over_gamma_num
-    alpha = (-r).exp()
-    ab = alpha * (1 + r)
-    return alpha, ab, -((-r).expm1()), 1 - ab
-
-
-def _r_ball(model_h: float, model_gamma: float) -> Any:
-    arb = _flint().arb
-    return arb(float(model_h)) / arb(float(model_gamma))
-
-
-# Vectorised interval arithmetic on float arrays.  Every IEEE operation in
-# round-to-nearest is within half an ulp of the exact result on its float
-# operands, so stepping each result one ulp outward (np.nextafter) encloses
-# it.  Used for the O(K+N) sequence computations, where a Python loop over
-# Arb balls would cost seconds for an hour-long run.
-def _down(x: FloatArray) -> FloatArray:
-    return np.nextafter(x, -np.inf)
-
-
-def _up(x: FloatArray) -> FloatArray:
-    return np.nextafter(x, np.inf)
-
-
-def _iv_mul_pos(c_lo: float, c_hi: float, x_lo: FloatArray, x_hi: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """[c_lo, c_hi] * [x_lo, x_hi] for 0 < c_lo <= c_hi, outward."""
-    cands = (c_lo * x_lo, c_lo * x_hi, c_hi * x_lo, c_hi * x_hi)
-    return _down(np.minimum.reduce(cands)), _up(np.maximum.reduce(cands))
-
-
-def _iv_div_pos(x_lo: FloatArray, x_hi: FloatArray, d_lo: Any, d_hi: Any) -> tuple[FloatArray, FloatArray]:
-    """[x_lo, x_hi] / [d_lo, d_hi] for 0 < d_lo <= d_hi (scalars or arrays), outward."""
-    cands = (x_lo / d_lo, x_lo / d_hi, x_hi / d_lo, x_hi / d_hi)
-    return _down(np.minimum.reduce(cands)), _up(np.maximum.reduce(cands))
-
-
-def _term(nxt_lo: FloatArray, nxt_hi: FloatArray, cur_lo: FloatArray, cur_hi: FloatArray,
-          q: tuple[float, float], d: tuple[float, float]) -> tuple[FloatArray, FloatArray]:
-    """Enclosure of (rho(k+1) - q rho(k)) / d for rho(k+1) in [nxt], rho(k) in [cur], q and d positive intervals."""
-    p_lo, p_hi = _iv_mul_pos(q[0], q[1], cur_lo, cur_hi)
-    n_lo, n_hi = _down(nxt_lo - p_hi), _up(nxt_hi - p_lo)
-    return _iv_div_pos(n_lo, n_hi, d[0], d[1])
-
-
-def _constants(h: float, gamma: float, prec: int) -> dict[str, tuple[float, float]]:
-    """alpha, alpha + beta, 1 - alpha, 1 - alpha - beta (the last two positive) as float intervals."""
-    with _precision(prec):
-        alpha, ab, one_a, one_ab = _coefficient_balls(_r_ball(h, gamma))
-        return {k: (_lo(v), _hi(v)) for k, v in
-                (("alpha", alpha), ("ab", ab), ("one_a", one_a), ("one_ab", one_ab))}
-
-
-def rho_star_enclosure(
-    rho_lower: Any, rho_upper: Any, h: float, gamma: float, *, prec: int = DEFAULT_PRECISION
-) -> dict[str, tuple[float, float]]:
-    r"""Lemma 4, eq. (R*), rigorously: on the imposed radii and on the true :math:`\rho(j)`.
-
-    Parameters
-    ----------
-    rho_lower, rho_upper : (n,) array_like
-        Proved bounds :math:`\underline\rho(j) \le \rho(j) \le \bar\rho(j)`.
-    h, gamma : float
-        Sampling period and filter time constant (the exact reals of these floats).
-    prec : int, optional
-        Precision [bits] of the enclosures of :math:`\alpha, \beta`; the
-        sequence arithmetic is in floats rounded outward.
-
-    Returns
-    -------
-    dict
-        ``"imposed"``: enclosure of eq. (R*) evaluated on
-        :math:`\underline\rho`; ``"true"``: enclosure of eq. (R*) on every
-        sequence between the bounds (in particular the true one); and the
-        three terms of eq. (R star bound) on :math:`\underline\rho`
-        (``"tilde"``, ``"bar"``, ``"min"``).
-    """
-    lo, hi = _check_rho(rho_lower, rho_upper)
-    c = _constants(h, gamma, prec)
-    L1, L0, U1, U0 = lo[1:], lo[:-1], hi[1:], hi[:-1]
-    # imposed: the sequence rho_lower itself (point values)
-    t_lo, t_hi = _term(L1, L1, L0, L0, c["ab"], c["one_ab"])
-    b_lo, b_hi = _term(L1, L1, L0, L0, c["alpha"], c["one_a"])
-    tilde = (float(t_lo.min()), float(t_hi.min()))
-    bar = (float(b_lo.min()), float(b_hi.min()))
-    mn = (float(lo.min()), float(lo.min()))
-    imposed = (min(tilde[0], bar[0], mn[0]), min(tilde[1], bar[1], mn[1]))
-    # true: any sequence between the bounds
-    tt_lo, tt_hi = _term(L1, U1, L0, U0, c["ab"], c["one_ab"])
-    bt_lo, bt_hi = _term(L1, U1, L0, U0, c["alpha"], c["one_a"])
-    true = (min(float(tt_lo.min()), float(bt_lo.min()), float(lo.min())),
-            min(float(tt_hi.min()), float(bt_hi.min()), float(hi.min())))
-    return {"imposed": imposed, "true": true, "tilde": tilde, "bar": bar, "min": mn}
-
-
-def _hgamma(lo: FloatArray, hi: FloatArray, h: float, gamma: float, prec: int = DEFAULT_PRECISION) -> dict[str, Any]:
-    """Eq. (h/gam cons) at every k on the enclosure [lo, hi] of rho."""
-    with _precision(prec):
-        cb = (-_r_ball(h, gamma)).exp() * (1 + _r_ball(h, gamma))
-        c = (_lo(cb), _hi(cb))
-    L1, L0, U1, U0 = lo[1:], lo[:-1], hi[1:], hi[:-1]
-    # proved at k: lower(k+1) > c upper(k); refuted: upper(k+1) < c lower(k)
-    prove_lo = _down(L1 - _up(np.maximum(c[0] * U0, c[1] * U0)))
-    refute_hi = _up(U1 - _down(np.minimum(c[0] * L0, c[1] * L0)))
-    proved = prove_lo > 0
-    refuted = ~proved & (refute_hi < 0)
-    undecided = ~proved & ~refuted
-    # the ratio rho(k+1)/rho(k) - c, where rho(k) > 0 is proved
-    pos = L0 > 0
-    r_lo = np.full(L0.shape, -np.inf)
-    r_hi = np.full(L0.shape, np.inf)
-    if np.any(pos):
-        q_lo, q_hi = _iv_div_pos(L1[pos], U1[pos], L0[pos], U0[pos])
-        r_lo[pos] = _down(q_lo - c[1])
-        r_hi[pos] = _up(q_hi - c[0])
-    return {
-        "margin": (float(r_lo.min()), float(r_hi.min())),
-        "bound": c,
-        "undecided": tuple(int(k) for k in np.flatnonzero(undecided)),
-        "refuted": tuple(int(k) for k in np.flatnonzero(refuted)),
-    }
-
 
 # ------------------------------------------------------------------ checks
 
@@ -594,8 +250,6 @@ def _check(
     note: str = "",
 ) -> Any:
     """A rigorous Check from the enclosure of its value (or of its margin)."""
-    from .certificate import Check
-
     arb = _flint().arb
     v_lo, v_hi = value
     if margin is None:
@@ -625,50 +279,6 @@ def _check(
         key=key, tolerance=float(tolerance), status=status, enclosure=(m_lo, m_hi), reason=reason,
     )
 
-
-def _structure(model: Any) -> tuple[bool, str]:
-    """The exact structural facts behind marginal stability (in rational arithmetic)."""
-    flint = _flint()
-    Aq, _ = _exact_generator(model)
-    Lq = _exact_left_rows(model)
-    n = 12
-    facts = []
-    ok = True
-    if all(Aq[i, j] == 0 for i in range(n) for j in range(3)):
-        facts.append("A E_p = 0")
-    else:
-        ok = False
-    LA = Lq * Aq
-    if all(LA[i, j] == 0 for i in range(3) for j in range(n)):
-        facts.append("L A = 0")
-    else:
-        ok = False
-    LE = flint.fmpq_mat([[Lq[i, j] for j in range(3)] for i in range(3)])
-    if LE == flint.fmpq_mat([[1, 0, 0], [0, 1, 0], [0, 0, 1]]):
-        facts.append("L E_p = I")
-    else:
-        ok = False
-    perm = [i + 3 * s for i in range(3) for s in range(4)]  # axis-major [p v a eta]
-    tri = all(Aq[perm[i], perm[j]] == 0 for i in range(n) for j in range(i))
-    if tri:
-        facts.append("A upper triangular per axis")
-    else:
-        ok = False
-    return ok, ", ".join(facts) + " (exact rational arithmetic)"
-
-
-def _trace_lower_radius(M: Any, powers: int) -> float:
-    """A lower bound of the spectral radius: |tr(M^m)| <= n rho^m for every m."""
-    n = M.nrows()
-    best = 0.0
-    P = M
-    for m in range(1, powers + 1):
-        if m > 1:
-            P = P * M
-        t = _lo(abs(P.trace()) / n)
-        if t > 0:
-            best = max(best, t ** (1.0 / m) * (1 - 1e-15))  # float root: keep it below
-    return best
 
 
 def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any, ...], RigorousProof]:
@@ -952,71 +562,3 @@ def rigorous_checks(c: Any, *, prec: int = DEFAULT_PRECISION) -> tuple[tuple[Any
 def _klist(ks: Sequence[int], limit: int = 8) -> str:
     shown = ", ".join(str(k) for k in ks[:limit])
     return shown + (f", ... ({len(ks)} in all)" if len(ks) > limit else "")
-
-
-def theta_min_upper(model: Any, M_c: Any, kappa: float, Q: Any, R: Any, *, prec: int = DEFAULT_PRECISION) -> float:
-    r"""A float proved to be :math:`\ge` the bound of eq. (theta) for the exact :math:`\hat K = -\kappa B_d^\top\hat M_cA_d`."""
-    flint = _flint()
-    arb = flint.arb
-    with _precision(prec):
-        A, B = plant_enclosure(model, prec=prec)
-        Mhat = _mc_hat(model, _am(M_c))[0]
-        Khat = -(B.transpose() * Mhat * A) * arb(float(kappa))
-        R = np.asarray(R, dtype=np.float64)
-        if bool(np.all(R == np.diag(np.diag(R)))):
-            T = _am(Q) + Khat.transpose() * _am(R) * Khat
-        else:
-            T = _am(Q) + Khat.transpose() * Khat * arb(_lmax(_am(R))[1])
-        return _lmax(T)[1]
-
-
-def _mc_hat(model: Any, Mc: Any) -> tuple[Any, Any, Any, Any]:
-    """(M_c_hat, E_p, L, P) in balls, for M_c given as a ball matrix."""
-    flint = _flint()
-    Ep = flint.arb_mat(12, 3)
-    for i in range(3):
-        Ep[i, i] = 1
-    L = _q_to_arb(_exact_left_rows(model))
-    P = _eye(12) - Ep * L
-    Mhat = L.transpose() * (Ep.transpose() * Mc * Ep) * L + P.transpose() * Mc * P
-    return Mhat, Ep, L, P
-
-
-def projected_mc(model: Any, M_c: Any, *, prec: int = DEFAULT_PRECISION) -> FloatArray:
-    r"""The float rounding of :math:`\hat M_c = L^\top(E_p^\top M_cE_p)L + P^\top M_cP`, symmetric and read-only.
-
-    The map :math:`M_c \mapsto \hat M_c` is a projection (:math:`LE_p = I`,
-    :math:`PE_p = 0`, :math:`LP = 0`, :math:`P^2 = P`), so the proved matrix of
-    the result is the result itself up to round-off: the rigorous certificate
-    uses it as the :math:`M_c` of the MPC.  For the Lyapunov construction it
-    moves :math:`M_c` by round-off (about 1e-14); for the SDP one by the solver
-    accuracy on the unit directions (about 1e-5 on the paper's design).
-    """
-    with _precision(prec):
-        Mhat = _mc_hat(model, _am(M_c))[0]
-        m = _mid(Mhat)
-    m = 0.5 * (m + m.T)
-    m.setflags(write=False)
-    return m
-
-
-def saturation_level(rho_star: float, rows: Any, *, prec: int = DEFAULT_PRECISION) -> float:
-    r"""A float :math:`u_{\max} \le \rho^*/\max_j\|f_j\|_1`, proved: the cube :math:`[-u_{\max}, u_{\max}]^3` lies in :math:`\rho^*\mathcal P`."""
-    arb = _flint().arb
-    with _precision(prec):
-        l1 = None
-        for row in np.asarray(rows, dtype=np.float64):
-            s = arb(0)
-            for v in row:
-                s += abs(arb(float(v)))
-            l1 = s if l1 is None else l1.max(s)
-        if not rho_star > 0:  # no valid level; reported by the failing checks
-            return float(rho_star) / float(l1.mid()) if math.isfinite(rho_star) else math.nan
-        return _lo(arb(float(rho_star)) / l1)
-
-
-def product_upper(a: float, b: float, *, prec: int = DEFAULT_PRECISION) -> float:
-    """The smallest float certainly >= a*b."""
-    arb = _flint().arb
-    with _precision(prec):
-        return _hi(arb(float(a)) * arb(float(b)))

@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
 MODULES = [
     "mpccert.layout", "mpccert.model", "mpccert.reference", "mpccert.margin", "mpccert.polytope",
-    "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.mpc", "mpccert.simulate",
+    "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.check", "mpccert.float_checks",
+    "mpccert.certificate_result", "mpccert.rigorous", "mpccert.mpc", "mpccert.simulate",
     "mpccert.scenario", "mpccert.study", "mpccert.citations", "mpccert.claims", "mpccert.notation", "mpccert.repair",
     "mpccert.trajectories",
 ]

@@ -17,7 +17,7 @@ MODULES = [
     "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.check", "mpccert.float_checks",
     "mpccert.certificate_result", "mpccert.rigorous", "mpccert.mpc", "mpccert.simulate",
     "mpccert.scenario", "mpccert.study", "mpccert.citations", "mpccert.claims", "mpccert.notation", "mpccert.repair",
-    "mpccert.trajectories",
+    "mpccert.trajectories", "mpccert.waypoints", "mpccert.samples",
 ]
 
 
@@ -66,7 +66,8 @@ def test_public_namespace_is_deliberate():
     assert all(hasattr(mpccert, n) for n in exported)
     assert inspect.isfunction(mpccert.audit)
     # every error class of mpccert lives in mpccert.errors and is exported at the top
-    for mod_name in ("mpccert.cascade", "mpccert.sweep", "mpccert.scenario", "mpccert.mpc", "mpccert.reference"):
+    for mod_name in ("mpccert.cascade", "mpccert.sweeps", "mpccert.sweep_spec", "mpccert.sweep_engine",
+                     "mpccert.sweep_store", "mpccert.scenario", "mpccert.mpc", "mpccert.reference"):
         mod = importlib.import_module(mod_name)
         for obj in vars(mod).values():
             if inspect.isclass(obj) and issubclass(obj, BaseException) and obj.__module__ == mod_name:

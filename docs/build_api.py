@@ -17,7 +17,8 @@ MODULES = [
     "mpccert.waypoints", "mpccert.samples", "mpccert.margin",
     "mpccert.polytope", "mpccert.ball", "mpccert.constraints", "mpccert.stability", "mpccert.certificate",
     "mpccert.check", "mpccert.float_checks", "mpccert.certificate_result", "mpccert.rigorous", "mpccert.arb_linalg",
-    "mpccert.rigorous_matrices", "mpccert.rigorous_rho", "mpccert.mpc", "mpccert.outcomes", "mpccert.simulate", "mpccert.study", "mpccert.scenario",
+    "mpccert.rigorous_matrices", "mpccert.rigorous_rho",
+    "mpccert.mpc", "mpccert.outcomes", "mpccert.simulate", "mpccert.study", "mpccert.scenario",
     "mpccert.report", "mpccert.plots", "mpccert.errors", "mpccert.citations", "mpccert.notation", "mpccert.repair",
 ]
 OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.claims", "mpccert.audit",

@@ -49,7 +49,7 @@ from . import rigorous as rig
 from ._validation import as_positive_int, as_scalar, as_square_psd
 from .ball import Ball, ball_saturation_level, is_ball
 from .check import Check, Relation, Tolerances, _jsonable, _num, _REL, _slug  # noqa: F401 - re-exported: these lived here
-from .certificate_result import Certificate, _ReadOnlyTimings  # noqa: F401 - re-exported: these lived here
+from .certificate_result import Certificate, _ReadOnlyTimings, rho_source  # noqa: F401 - re-exported: these lived here
 from .constraints import RhoStar, rho_star
 from .errors import InvalidParameterError, NotMarginallyStableError, UncontrollableError
 from .float_checks import _evaluate_checks, _is_diagonal, _sym_eig, lambda_value, theta_bound  # noqa: F401 - re-exported

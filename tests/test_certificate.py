@@ -492,3 +492,38 @@ def test_float_verdict_says_how_rho_was_obtained(paper):
     assert race.margin().exact
     text = race.certify().to_text(margin=race.margin())
     assert "ρ(j) from exact per-segment minima" in text and "ρ(j) sampled" not in text
+
+
+def test_the_split_modules_keep_every_old_import_path():
+    """certificate.py and rigorous.py were split (issue 15): every name stays importable from its old module."""
+    import importlib
+
+    from mpccert import certificate, rigorous
+
+    homes = {
+        "mpccert.check": ["Check", "Tolerances", "Relation", "_slug", "_num", "_jsonable", "_REL"],
+        "mpccert.float_checks": ["theta_bound", "lambda_value", "_sym_eig", "_is_diagonal", "_evaluate_checks"],
+        "mpccert.certificate_result": ["Certificate", "_ReadOnlyTimings", "rho_source"],
+    }
+    for home, names in homes.items():
+        mod = importlib.import_module(home)
+        for name in names:
+            assert getattr(certificate, name) is getattr(mod, name), (home, name)
+    for name in certificate.__all__:
+        assert hasattr(certificate, name), name
+    homes = {
+        "mpccert.arb_linalg": ["DEFAULT_PRECISION", "_flint", "_precision", "_lo", "_hi", "_iv", "_am", "_mid",
+                               "_max_rad", "_eye", "_fro", "_max_abs_lower", "_is_pd", "_sym_mid", "_lmin", "_lmax",
+                               "_fmpq", "_trace_lower_radius"],
+        "mpccert.rigorous_matrices": ["plant_enclosure", "_exact_generator", "_exact_left_rows", "_q_to_arb",
+                                      "_structure", "_mc_hat", "projected_mc", "theta_min_upper", "saturation_level",
+                                      "product_upper"],
+        "mpccert.rigorous_rho": ["rho_star_enclosure", "_check_rho", "_coefficient_balls", "_r_ball", "_down", "_up",
+                                 "_iv_mul_pos", "_iv_div_pos", "_term", "_constants", "_hgamma"],
+    }
+    for home, names in homes.items():
+        mod = importlib.import_module(home)
+        for name in names:
+            assert getattr(rigorous, name) is getattr(mod, name), (home, name)
+    for name in rigorous.__all__:
+        assert hasattr(rigorous, name), name

@@ -19,6 +19,7 @@ MODULES = [
     "mpccert.check", "mpccert.float_checks", "mpccert.certificate_result", "mpccert.rigorous", "mpccert.arb_linalg",
     "mpccert.rigorous_matrices", "mpccert.rigorous_rho",
     "mpccert.mpc", "mpccert.outcomes", "mpccert.simulate", "mpccert.study", "mpccert.scenario",
+    "mpccert._scenario_schema", "mpccert._scenario_reference",
     "mpccert.report", "mpccert.plots", "mpccert.errors", "mpccert.citations", "mpccert.notation", "mpccert.repair",
 ]
 OPTIONAL = ["mpccert.quadrotor", "mpccert.cascade", "mpccert.strategies", "mpccert.claims", "mpccert.audit",

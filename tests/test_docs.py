@@ -16,8 +16,9 @@ MODULES = [
     "mpccert.layout", "mpccert.model", "mpccert.reference", "mpccert.margin", "mpccert.polytope",
     "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.check", "mpccert.float_checks",
     "mpccert.certificate_result", "mpccert.rigorous", "mpccert.mpc", "mpccert.simulate",
-    "mpccert.scenario", "mpccert.study", "mpccert.citations", "mpccert.claims", "mpccert.notation", "mpccert.repair",
-    "mpccert.trajectories", "mpccert.waypoints", "mpccert.samples",
+    "mpccert.scenario", "mpccert._scenario_schema", "mpccert._scenario_reference", "mpccert.study",
+    "mpccert.citations", "mpccert.claims", "mpccert.notation", "mpccert.repair", "mpccert.trajectories",
+    "mpccert.waypoints", "mpccert.samples",
 ]
 
 

@@ -27,7 +27,7 @@ import traceback
 import warnings
 from typing import Any, Callable, Sequence
 
-from .certificate import Check
+from .check import _REL, Check
 from .notation import describe_initial_error
 from .errors import MpcCertError, SolverError
 from .scenario import BUNDLED, Scenario, load_scenario, paper_scenario, reference_note
@@ -35,7 +35,6 @@ from .scenario import BUNDLED, Scenario, load_scenario, paper_scenario, referenc
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_CHECK_FAILED", "EXIT_BAD_INPUT", "EXIT_INTERNAL_ERROR"]
 
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL_ERROR = 0, 1, 2, 3
-_REL = {"<": "<", "<=": "≤", ">": ">", ">=": "≥"}
 _MAX_MESSAGE = 600
 #: Cap of ``report --examples`` (hypothesis cases per claim of the audit section).
 MAX_REPORT_EXAMPLES = 5000

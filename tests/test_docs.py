@@ -15,7 +15,8 @@ DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
 MODULES = [
     "mpccert.layout", "mpccert.model", "mpccert.reference", "mpccert.margin", "mpccert.hgamma", "mpccert.polytope",
     "mpccert._interval_extrema", "mpccert.polytope_core", "mpccert.inscribed", "mpccert._mpc_backends",
-    "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.mpc", "mpccert.simulate",
+    "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.check", "mpccert.float_checks",
+    "mpccert.certificate_result", "mpccert.rigorous", "mpccert.mpc", "mpccert.simulate",
     "mpccert.scenario", "mpccert._scenario_schema", "mpccert._scenario_reference", "mpccert.study",
     "mpccert.citations", "mpccert.claims", "mpccert.notation", "mpccert.repair", "mpccert.trajectories",
     "mpccert.waypoints", "mpccert.samples",

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import io
 import json
 import sys
@@ -28,7 +29,7 @@ import warnings
 from typing import Any, Callable, Sequence
 
 from .check import _REL, Check
-from .notation import describe_initial_error
+from .notation import describe_initial_error, display
 from .errors import MpcCertError, SolverError
 from .scenario import BUNDLED, Scenario, load_scenario, paper_scenario, reference_note
 
@@ -491,10 +492,11 @@ def _cmd_audit(args: argparse.Namespace) -> int:
         print(f"scenario: {scenario.name} ({scenario.source})")
         print(
             f"audit of the certificate (polytope {cert.polytope.name}, h = {cert.model.h:g} s, "
-            f"gamma = {cert.model.gamma:g} s, N = {cert.horizon}); "
+            f"γ = {cert.model.gamma:g} s, N = {cert.horizon}); "
             f"budget {args.examples} hypothesis cases per claim, seed {args.seed}"
         )
-        print(format_table(results))
+        # the claims are data with the paper's LaTeX labels; the table shows them as the printed paper does
+        print(format_table(tuple(dataclasses.replace(r, claim=display(r.claim)) for r in results)))
     return EXIT_CHECK_FAILED if any(r.counterexamples for r in results) else EXIT_OK
 
 

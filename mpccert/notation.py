@@ -134,6 +134,8 @@ _RULES: tuple[tuple[re.Pattern[str], str], ...] = tuple(
         (r"\bgamma\b", "γ"), (r"\balpha\b", "α"), (r"\bbeta\b", "β"), (r"\bdelta\b", "δ"),
         (r"\beta\b", "η"), (r"\bomega(?=_|\b)", "ω"), (r"\btau\b", "τ"),
         (r"\brho(?=[_*(\s]|\b)", "ρ"),
+        # the set U' of Theorem 2 keeps its prime (it is not a transpose); U'' is left as written
+        (r"(?<![A-Za-z0-9_])U'(?!')", "U′"),
         # transpose: a prime after a symbol, not part of a double prime (U'')
         (r"(?<=[A-Za-z0-9_)])'(?!')(?<!'')", "ᵀ"),
         (r"\^T\b", "ᵀ"),

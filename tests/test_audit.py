@@ -27,6 +27,7 @@ import importlib
 import mpccert
 from mpccert import cli
 from mpccert.audit import CLAIMS, ClaimResult, audit, format_table
+from notation_helpers import assert_cites_printed_numbers
 
 # `mpccert.audit` is the function (exported at the top); the module is reached through the import system
 audit_module = importlib.import_module("mpccert.audit")
@@ -208,6 +209,7 @@ def test_cli_table_and_exit_status_on_a_counterexample(paper_certificate, capsys
     assert out.startswith("scenario: broken (<test>)")
     assert "budget 15 hypothesis cases per claim, seed 0" in out
     assert "cube:" in out and "counterexample" in out and "inscribed:" not in out
+    assert_cites_printed_numbers(out)  # the claims' LaTeX labels are shown as the printed paper numbers
 
 
 @pytest.mark.parametrize("bad", ["0", "-3", "many"])

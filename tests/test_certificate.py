@@ -414,6 +414,8 @@ def test_text_output_is_in_unicode_with_units(paper_certificate):
     assert "m/s²" in rho_line and f"eq. ({EQUATION_NUMBERS['R*']})" in rho_line
     assert unicode_math("||a_d(t)|| <= rho(t)") == "‖a_d(t)‖ ≤ ρ(t)"
     assert unicode_math("saturation cube inside U''") == "saturation cube inside U''"
+    assert unicode_math("U'_i|k is non-empty") == "U′_i|k is non-empty"  # the set U' is not a transpose
+    assert unicode_math("U'' lies in U'_{i|k}, A_d' M_c") == "U'' lies in U′_{i|k}, A_dᵀ M_c"
 
 
 def test_initial_error_in_words():

@@ -417,7 +417,7 @@ def parse_expression(text: str, *, name: str = "expression") -> sympy.Expr:
     >>> parse_expression("__import__('os')")
     Traceback (most recent call last):
     ...
-    mpccert.errors.ExpressionError: expression: the function is not allowed at column 1: '__import__' in "__import__('os')". Allowed functions: sin, cos, tan, exp, log, sqrt, sinh, cosh, tanh, asin, acos, atan.
+    mpccert.errors.ExpressionError: expression: undefined function at column 1: '__import__' in "__import__('os')". Allowed functions: sin, cos, tan, exp, log, sqrt, sinh, cosh, tanh, asin, acos, atan.
     """
     if not isinstance(text, str):
         raise ExpressionError(f"{name} must be a string; got {type(text).__name__} {_preview(repr(text))}.")

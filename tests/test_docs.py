@@ -12,15 +12,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
-MODULES = [
-    "mpccert.layout", "mpccert.model", "mpccert.reference", "mpccert.margin", "mpccert.hgamma", "mpccert.polytope",
-    "mpccert._interval_extrema", "mpccert.polytope_core", "mpccert.inscribed", "mpccert._mpc_backends",
-    "mpccert.constraints", "mpccert.stability", "mpccert.certificate", "mpccert.check", "mpccert.float_checks",
-    "mpccert.certificate_result", "mpccert.rigorous", "mpccert.mpc", "mpccert.simulate",
-    "mpccert.scenario", "mpccert._scenario_schema", "mpccert._scenario_reference", "mpccert.study",
-    "mpccert.citations", "mpccert.claims", "mpccert.notation", "mpccert.repair", "mpccert.trajectories",
-    "mpccert.waypoints", "mpccert.samples",
-]
+#: Every module of the package: each one's docstring examples run (a module without examples passes trivially).
+MODULES = sorted(
+    f"mpccert.{p.stem}" for p in (Path(__file__).resolve().parents[1] / "mpccert").glob("*.py")
+    if p.stem not in ("__init__", "__main__")
+)
 
 
 def _python_blocks(path: Path) -> list[str]:

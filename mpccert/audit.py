@@ -225,10 +225,11 @@ def _s_cube(c: _Context) -> Any:
     return st.lists(coordinate, min_size=3, max_size=3).map(lambda v: c.cert.u_max * np.array(v))
 
 
-def _s_mpc(c: _Context) -> Any:
+def _mpc_start_states(c: _Context, draw_pair: Callable[[Any, float], tuple[FloatArray, FloatArray]]) -> Any:
+    """The closed-loop claim's starting states ``(k0, x)``; ``draw_pair(draw, rho)`` draws a_d, eta in the set at rho."""
     from hypothesis import strategies as st
 
-    from .strategies import points_in_polytope, states
+    from .strategies import states
 
     mpc = c.mpc()
     last = max(0, mpc.steps - 2)
@@ -238,12 +239,26 @@ def _s_mpc(c: _Context) -> Any:
         k = d(st.integers(0, last), label="k0")
         x = np.empty(12)
         x[:6] = d(states(1e-2, 1e2, dim=6), label="p~, v~")
-        pts = points_in_polytope(c.P, float(c.rho[k]))
-        x[ACCELERATION] = d(pts, label="a_d")
-        x[FILTER] = d(pts, label="eta")
+        x[ACCELERATION], x[FILTER] = draw_pair(d, float(c.rho[k]))
         return k, x
 
     return draw()
+
+
+def _s_mpc(c: _Context) -> Any:
+    from .strategies import points_in_polytope
+
+    def pair(d: Any, rho: float) -> tuple[FloatArray, FloatArray]:
+        pts = points_in_polytope(c.P, rho)
+        return d(pts, label="a_d"), d(pts, label="eta")
+
+    return _mpc_start_states(c, pair)
+
+
+def _s_mpc_ball(c: _Context) -> Any:
+    from .ball_claims import ball_state_pairs
+
+    return _mpc_start_states(c, lambda d, rho: d(ball_state_pairs(rho), label="a_d, eta"))
 
 
 def _m_theorem1(c: _Context, x: FloatArray) -> float:
@@ -375,13 +390,13 @@ def _ball_claims() -> dict[str, _Claim]:
     """
     from dataclasses import replace
 
-    from .ball_claims import BALL_CLAIMS, mpc_states
+    from .ball_claims import BALL_CLAIMS
 
     as_json = {"lemma1": _j_lemma1, "next": _j_next, "kx": _j_kx, "u": _j_u}
     out = {key: _Claim(key, claim, strategy, margin, as_json[kind], needs_gain=needs, batch=batch)
            for key, claim, strategy, margin, kind, needs, batch in BALL_CLAIMS}
     closed = next(c for c in CLAIMS if c.key == "closed_loop")
-    out["closed_loop"] = replace(closed, strategy=mpc_states)
+    out["closed_loop"] = replace(closed, strategy=_s_mpc_ball)
     return out
 
 

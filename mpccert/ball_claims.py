@@ -396,24 +396,3 @@ BALL_CLAIMS: tuple[tuple[str, str, Any, Any, str, bool, int], ...] = (
 the saturation level, batch)``; the audit swaps them in for a certificate on the ball (the claims that do
 not involve the set -- Theorem 1, the terminal decrease, the closed loop -- are the polytopes').  There is
 no ``inscribed`` claim: the ball *is* eq. (TV cons coupled)."""
-
-
-def mpc_states(c: Any) -> Any:
-    """The closed-loop claim's starting states for the ball: ``(k0, x)`` with a_d, eta in rho(k0) B."""
-    from hypothesis import strategies as st
-
-    from .strategies import states
-
-    mpc = c.mpc()
-    last = max(0, mpc.steps - 2)
-
-    @st.composite
-    def draw(d: Any) -> tuple[int, FloatArray]:
-        k = d(st.integers(0, last), label="k0")
-        x = np.empty(12)
-        x[:6] = d(states(1e-2, 1e2, dim=6), label="p~, v~")
-        a_d, eta = d(ball_state_pairs(float(c.rho[k])), label="a_d, eta")
-        x[ACCELERATION], x[FILTER] = a_d, eta
-        return k, x
-
-    return draw()

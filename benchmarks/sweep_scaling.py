@@ -34,14 +34,24 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any, Sequence
 
-import numpy as np
+# Like for like: the serial baseline runs with one BLAS/OpenMP thread, as every worker of the sweep's
+# LocalCluster does (mpccert.sweep_engine.WORKER_ENV, checked in main()); --native-blas keeps the
+# library's default threads here (a serial run may then use the second core inside BLAS calls).
+_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+if __name__ == "__main__" and "--native-blas" not in sys.argv[1:]:
+    for _k, _v in _ONE_THREAD.items():
+        os.environ[_k] = _v
+
+import numpy as np  # noqa: E402  (after the BLAS environment is set)
 
 
 def _spec(kind: str, n: int, duration: float | None) -> Any:
@@ -121,15 +131,10 @@ def _row(kind: str, engine: str, workers: int, res: Any, elapsed: float, startup
     }
 
 
-def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, batch_size: int | None,
-        profile: bool = False) -> list[dict[str, Any]]:
-    from mpccert.sweep_engine import _run_batch, local_cluster, run_sweep
+def _time_serial(kind: str, spec: Any, warm: tuple[Any, ...]) -> dict[str, Any]:
+    from mpccert.sweep_engine import _run_batch, run_sweep
 
-    spec = _spec(kind, n, duration)
     base_dict = spec.base.to_dict()
-    warm = _payload(_warm_point(spec))
-    rows = []
-    # serial: warm up this process, then time
     t0 = time.perf_counter()
     _run_batch(base_dict, spec.base.source, spec.compute.to_dict(), [warm])
     startup = time.perf_counter() - t0
@@ -138,36 +143,85 @@ def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, 
     with tempfile.TemporaryDirectory() as tmp:
         res = run_sweep(spec, Path(tmp), engine="serial")
     el = time.perf_counter() - t0
-    rows.append(_row(kind, "serial", 0, res, el, startup, cpu0, _cluster_cpu(None)))
-    if workers_list:
-        from distributed import Client
-    for nw in workers_list:
+    return _row(kind, "serial", 0, res, el, startup, cpu0, _cluster_cpu(None))
+
+
+def _time_dask(kind: str, spec: Any, warm: tuple[Any, ...], nw: int, batch_size: int | None,
+               profile: bool) -> dict[str, Any]:
+    from distributed import Client
+
+    from mpccert.sweep_engine import _run_batch, local_cluster, run_sweep
+
+    base_dict = spec.base.to_dict()
+    t0 = time.perf_counter()
+    cluster = local_cluster(nw, profile=profile)
+    client = Client(cluster)
+    try:
+        client.wait_for_workers(nw)
+        addrs = list(client.scheduler_info()["workers"])
+        futs = [client.submit(_run_batch, base_dict, spec.base.source, spec.compute.to_dict(), [warm],
+                              workers=[a], pure=False, allow_other_workers=False) for a in addrs]
+        client.gather(futs)
+        startup = time.perf_counter() - t0
+        cpu0 = _cluster_cpu(client)
         t0 = time.perf_counter()
-        cluster = local_cluster(nw, profile=profile)
-        client = Client(cluster)
-        try:
-            client.wait_for_workers(nw)
-            addrs = list(client.scheduler_info()["workers"])
-            futs = [client.submit(_run_batch, base_dict, spec.base.source, spec.compute.to_dict(), [warm],
-                                  workers=[a], pure=False, allow_other_workers=False) for a in addrs]
-            client.gather(futs)
-            startup = time.perf_counter() - t0
-            cpu0 = _cluster_cpu(client)
-            t0 = time.perf_counter()
-            with tempfile.TemporaryDirectory() as tmp:
-                res = run_sweep(spec, Path(tmp), client=client, batch_size=batch_size)
-            el = time.perf_counter() - t0
-            rows.append(_row(kind, f"dask-{nw}", nw, res, el, startup, cpu0, _cluster_cpu(client)))
-        finally:
-            client.close()
-            cluster.close()
-    serial = rows[0]
+        with tempfile.TemporaryDirectory() as tmp:
+            res = run_sweep(spec, Path(tmp), client=client, batch_size=batch_size)
+        el = time.perf_counter() - t0
+        return _row(kind, f"dask-{nw}", nw, res, el, startup, cpu0, _cluster_cpu(client))
+    finally:
+        client.close()
+        cluster.close()
+
+
+def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, batch_size: int | None,
+        profile: bool = False, repeat: int = 1) -> list[dict[str, Any]]:
+    """Rows of one kind of point: ``repeat`` rounds, each bracketed by serial runs.
+
+    The order is serial, (dask-N ..., serial) x repeat: every round's Dask runs
+    lie between two serial runs, and their speed-up is taken over the geometric
+    mean of those two.  The project's VM drifts by 10-25 % within minutes (a
+    serial point took 1.01 s in one round and 1.57 s two rounds later); a ratio
+    against a baseline measured on one side only carries that drift.
+    """
+    spec = _spec(kind, n, duration)
+    warm = _payload(_warm_point(spec))
+    rows = []
+    before = _time_serial(kind, spec, warm)
+    before["round"] = 0
+    rows.append(before)
+    for rnd in range(1, repeat + 1):
+        dask = [_time_dask(kind, spec, warm, nw, batch_size, profile) for nw in workers_list]
+        after = _time_serial(kind, spec, warm)
+        ref_pps = math.sqrt(before["points_per_s"] * after["points_per_s"])
+        ref_cpu = math.sqrt(before["total_cpu_ms"] * after["total_cpu_ms"])
+        for r in dask:
+            r["round"] = rnd
+            r["speedup"] = r["points_per_s"] / ref_pps
+            # what the CPU figures project for an otherwise idle machine with at least `workers` cores:
+            # the serial point's CPU against this engine's CPU per point (every process) spread over its workers
+            r["projected_speedup"] = r["workers"] * ref_cpu / r["total_cpu_ms"]
+        after["round"] = rnd
+        rows += dask + [after]
+        before = after
     for r in rows:
-        r["speedup"] = r["points_per_s"] / serial["points_per_s"]
-        # what the CPU figures project for an otherwise idle machine with at least `workers` cores:
-        # the serial point's CPU against this engine's CPU per point (every process) spread over its workers
-        r["projected_speedup"] = max(1, r["workers"]) * serial["total_cpu_ms"] / r["total_cpu_ms"]
+        if r["engine"] == "serial":
+            r["speedup"] = r["projected_speedup"] = 1.0
     return rows
+
+
+def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per kind and engine over the rounds: median speed-up, its range, median CPU overhead."""
+    out = []
+    for key in dict.fromkeys((r["kind"], r["engine"]) for r in rows):
+        rs = [r for r in rows if (r["kind"], r["engine"]) == key]
+        sp = [r["speedup"] for r in rs]
+        out.append({"kind": key[0], "engine": key[1], "rounds": len(rs), "speedup_median": statistics.median(sp),
+                    "speedup_min": min(sp), "speedup_max": max(sp),
+                    "overhead_median": statistics.median(r["overhead"] for r in rs),
+                    "cpu_overhead_median": statistics.median(r["cpu_overhead"] for r in rs),
+                    "points_per_s_median": statistics.median(r["points_per_s"] for r in rs)})
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -180,7 +234,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--batch-size", type=int, help="points per task (default: the sweep's own choice)")
     ap.add_argument("--profile", action="store_true",
                     help="keep Dask's statistical profiler on in the workers (the sweep turns it off)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="rounds of the worker counts, each between two serial runs (default 3)")
+    ap.add_argument("--native-blas", action="store_true",
+                    help="serial baseline with the BLAS library's default threads (default: one, as the workers)")
     args = ap.parse_args(argv)
+    from mpccert.sweep_engine import WORKER_ENV
+
+    if WORKER_ENV != _ONE_THREAD:  # keep the baseline's environment the workers' own
+        raise SystemExit(f"sweep_scaling: WORKER_ENV changed to {WORKER_ENV}; update _ONE_THREAD to match")
+    if args.repeat < 1:
+        ap.error(f"--repeat must be >= 1; got {args.repeat}")
     try:
         workers = [int(w) for w in args.workers.split(",") if w.strip() and int(w) != 0]
     except ValueError:
@@ -189,21 +253,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error("--workers must be >= 1 (0: serial only) and the point counts >= 0")
     rows: list[dict[str, Any]] = []
     if args.cert_points:
-        rows += run("certificate", args.cert_points, workers, args.duration, args.batch_size, args.profile)
+        rows += run("certificate", args.cert_points, workers, args.duration, args.batch_size, args.profile,
+                    args.repeat)
     if args.cl_points:
-        rows += run("closed-loop", args.cl_points, workers, args.duration, args.batch_size, args.profile)
+        rows += run("closed-loop", args.cl_points, workers, args.duration, args.batch_size, args.profile,
+                    args.repeat)
+    summ = summary(rows)
     if args.json:
-        print(json.dumps(rows, indent=2))
+        print(json.dumps({"rounds": rows, "summary": summ}, indent=2))
         return 0
     print(f"mpccert sweep scaling on {os.cpu_count()} cores (load average {os.getloadavg()[0]:.1f} at the end; "
-          f"worker profiler {'on' if args.profile else 'off'})")
-    head = (f"{'kind':<12} {'engine':<8} {'points':>6} {'elapsed s':>9} {'points/s':>9} {'speedup':>7} "
+          f"worker profiler {'on' if args.profile else 'off'}; serial BLAS threads: "
+          f"{'library default' if args.native_blas else 'one, as the workers'}; {args.repeat} round(s))")
+    head = (f"{'kind':<12} {'engine':<8} {'rnd':>3} {'points':>6} {'elapsed s':>9} {'points/s':>9} {'speedup':>7} "
             f"{'ms/point':>9} {'overhead':>8} | {'cpu ms/pt':>9} {'proc cpu':>9} {'all cpu':>9} {'cpu ovh':>7} "
             f"{'proj.':>5} | {'startup s':>9}")
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r['kind']:<12} {r['engine']:<8} {r['points']:>6d} {r['elapsed_s']:>9.2f} {r['points_per_s']:>9.2f} "
+        print(f"{r['kind']:<12} {r['engine']:<8} {r['round']:>3d} {r['points']:>6d} {r['elapsed_s']:>9.2f} {r['points_per_s']:>9.2f} "
               f"{r['speedup']:>7.2f} {r['compute_per_point_ms']:>9.1f} {r['overhead']:>8.1%} | "
               f"{r['point_cpu_ms']:>9.1f} {r['process_cpu_ms']:>9.1f} {r['total_cpu_ms']:>9.1f} "
               f"{r['cpu_overhead']:>7.1%} {r['projected_speedup']:>5.2f} | {r['startup_s']:>9.1f}")
@@ -213,6 +281,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("  all cpu = CPU per point of every process (client, scheduler, workers, nannies); cpu ovh = (all - points) / "
           "points (issue 14: <= 5 %);")
     print("  proj. = workers x serial all-cpu / this all-cpu: the speed-up these CPU costs allow on an idle machine.")
+    print()
+    print("Over the rounds (speed-up over the geometric mean of the serial runs just before and after; issue 14:"
+          " dask-2 closed loop >= 1.7x, cpu ovh <= 5 %):")
+    print(f"{'kind':<12} {'engine':<8} {'rounds':>6} {'speedup med':>11} {'[min, max]':>14} {'points/s med':>12} "
+          f"{'overhead med':>12} {'cpu ovh med':>11}")
+    for r in summ:
+        print(f"{r['kind']:<12} {r['engine']:<8} {r['rounds']:>6d} {r['speedup_median']:>11.2f} "
+              f"{'[' + format(r['speedup_min'], '.2f') + ', ' + format(r['speedup_max'], '.2f') + ']':>14} "
+              f"{r['points_per_s_median']:>12.2f} {r['overhead_median']:>12.1%} {r['cpu_overhead_median']:>11.1%}")
     return 0
 
 

@@ -137,6 +137,9 @@ class Condensed:
         Ax = Ain[:, nu : nu + N * n]
         rowsU = Ain[:, :nu] + Ax @ Gst
         rowsX = Ax @ Pst
+        # the rows on a_d,1 and eta_1 carry F A_d x_k in b, not through x_1 (see _FastProblem)
+        first = np.asarray(fast._lin_x0_rows) - fast._lin.start
+        rowsX[first] += np.asarray(fast._lin_x0_map)
         if np.any(Ain[:, nu + N * n :]):  # pragma: no cover - a construction error
             raise AssertionError("the polytope rows of the fast problem must not involve sigma or tau")
         # rows come in blocks of p: +F then -F; keep the + rows as two-sided rows

@@ -138,6 +138,8 @@ class _FastProblem:
         heads = np.empty(3 * N, dtype=np.intp)
         x0_rows: list[int] = []
         x0_map: list[FloatArray] = []
+        lin_x0_rows: list[int] = []
+        lin_x0_map: list[FloatArray] = []
         r0 = 0
         for i in range(N):
             xs = ix(i + 1)
@@ -161,8 +163,17 @@ class _FastProblem:
                         Ain[r0 + 1 : r0 + 4, cols] = -np.eye(3)
                     r0 += 4
                     continue
+                first_state = i == 0 and cols.start >= nu
+                if first_state:  # as for the ball: rows on (A_d x_k + B_d u_0)[block], the state the plant reaches
+                    block = slice(cols.start - xs.start, cols.stop - xs.start)
                 for sign in (1.0, -1.0):
-                    Ain[r0 : r0 + p, cols] = sign * F
+                    if first_state:
+                        # +-F (A_d x_k + B_d u_0)[block] <= rho_1: the rows hold u_0, b holds rho_1 -+ F A_d[block] x_k
+                        Ain[r0 : r0 + p, iu(0)] = sign * F @ B[block]
+                        lin_x0_rows.extend(range(nx + r0, nx + r0 + p))
+                        lin_x0_map.append(sign * F @ A[block])
+                    else:
+                        Ain[r0 : r0 + p, cols] = sign * F
                     rho_index[r0 : r0 + p] = j
                     r0 += p
         # SOC (sigma, L x_N), M_c = L'L: s = b - A z = [sigma; L x_N]
@@ -181,6 +192,9 @@ class _FastProblem:
         # rows of b that carry A_d x_k (the ball's cones on a_d,1 and eta_1), and their rows of A_d
         self._x0_rows = np.asarray(x0_rows, dtype=np.intp)
         self._x0_map = np.vstack(x0_map) if x0_map else np.zeros((0, n))
+        # polytope rows on a_d,1 and eta_1 (note 81, extended to polytopes): b = rho_1 - (+-F A_d[block]) x_k
+        self._lin_x0_rows = np.asarray(lin_x0_rows, dtype=np.intp)
+        self._lin_x0_map = np.vstack(lin_x0_map) if lin_x0_map else np.zeros((0, n))
         # the rows of b that carry a radius: all polytope rows, or the head of each ball's cone
         self._lin: slice | npt.NDArray[np.intp] = heads if ball else slice(nx, nx + n_lin)
         self._rho_index = rho_index
@@ -222,6 +236,7 @@ class _FastProblem:
         b[:STATE_DIM] = self._A_d @ (x0 / scale)
         b[self._lin] = rho[self._rho_index] / scale
         b[self._x0_rows] = self._x0_map @ (x0 / scale)
+        b[self._lin_x0_rows] -= self._lin_x0_map @ (x0 / scale)  # after the radii: rho_1 -+ F A_d[block] x_k
         # (tau', y, sigma') in the power cone with y = scale^(-1/2):
         # tau' y^2 >= sigma'^3  <=>  scale^2 tau' >= (scale sigma')^3, so the
         # unscaled tau = scale^2 tau' and the cost q stays fixed.

@@ -25,6 +25,7 @@ are seen exactly.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -256,20 +257,35 @@ class PlantDisturbance:
         ss = np.random.SeedSequence(self.seed)
         gust_rng, noise_rng = (np.random.default_rng(s) for s in ss.spawn(2))
         t = np.linspace(0.0, K * h, 50 * K + 1)
-        w = np.asarray(self.wind)[None, :] + self._gusts(t, gust_rng)
+        w = np.ascontiguousarray(np.asarray(self.wind)[None, :] + self._gusts(t, gust_rng))
         drag = np.asarray(vehicle.drag, dtype=np.float64)
         self._state.update(
-            t_wind=t, wind_grid=w, wind=w, noise_rng=noise_rng,
+            t_wind=t, wind_grid=w, wind=w, wind_dt=float(K * h) / (t.size - 1), noise_rng=noise_rng,
             dD=(drag * (np.asarray(self.drag_factor) - 1.0)).tolist(), kT1=self.thrust_gain - 1.0,
             Ji=np.asarray(vehicle.J_inv, dtype=np.float64), tau_t=[], tau_v=[],
         )
 
     def _wind_at(self, t: float) -> FloatArray:
+        """Wind plus gust at ``t``: linear between the points of the uniform grid, held beyond its ends.
+
+        O(1) per call (the grid is uniform): the field calls it four times per
+        RK4 step, 50 000 times in a 25 s run.  (``np.interp`` on a column of the
+        grid copied the column on every call: a disturbed cascade run took
+        12x the nominal one; see note 92.)
+        """
         st = self._state
-        tg, w = st["t_wind"], st["wind_grid"]
-        return np.array([np.interp(t, tg, w[:, i]) for i in range(3)])
+        w = st["wind_grid"]
+        u = t / st["wind_dt"]
+        j = min(max(int(u), 0), w.shape[0] - 2)
+        a = min(max(u - j, 0.0), 1.0)
+        return (1.0 - a) * w[j] + a * w[j + 1]
 
     def _delayed_torque(self, t: float, tau_now: Any) -> FloatArray:
+        """The torque commanded at ``t - inner_delay``, linear between the recorded RK4 nodes.
+
+        The nodes are a Python list searched by bisection, O(log n) per call
+        (``np.searchsorted`` on the list converted all of it on every call).
+        """
         ts, vs = self._state["tau_t"], self._state["tau_v"]
         if not ts or self.inner_delay == 0.0:
             return np.asarray(tau_now, dtype=np.float64)
@@ -278,7 +294,7 @@ class PlantDisturbance:
             return np.asarray(vs[0])
         if s >= ts[-1]:
             return np.asarray(vs[-1])
-        j = int(np.searchsorted(ts, s, side="right"))
+        j = bisect.bisect_right(ts, s)
         a = (s - ts[j - 1]) / (ts[j] - ts[j - 1])
         return (1.0 - a) * np.asarray(vs[j - 1]) + a * np.asarray(vs[j])
 

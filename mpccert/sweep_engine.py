@@ -265,9 +265,13 @@ def _batches(items: list[Any], size: int) -> list[list[Any]]:
 
 
 def _default_batch_size(n: int, workers: int, heavy: bool = False) -> int:
-    # about four tasks per worker for load balance; at most 8 certificate points (tens of ms each) or
-    # 2 closed-loop points (seconds each) per task, so little is redone after a crash and progress is fine-grained
-    return max(1, min(2 if heavy else 8, math.ceil(n / max(1, 4 * workers))))
+    # about four tasks per worker for load balance, at most 8 certificate points (tens of ms each) per task;
+    # a closed-loop point (about a second) is a task of its own: a task costs the engine a few ms, while a
+    # batch of two left one worker idle for up to a point at the end of a sweep (issue 14: 16 points on
+    # 2 workers, 1.65x with batches of 2; see benchmarks/sweep_scaling.py)
+    if heavy:
+        return 1
+    return max(1, min(8, math.ceil(n / max(1, 4 * workers))))
 
 
 def run_sweep(
@@ -300,7 +304,7 @@ def run_sweep(
         ``"serial"`` evaluates in this process (no Dask), same records.
     batch_size : int, optional
         Points per task; default about four tasks per worker, at most 8
-        (certificate-only) or 2 (with closed loops).
+        (certificate-only), and one point per task with closed loops.
     resume : bool, optional
         Skip points already in the database (default).  ``False`` refuses to
         reuse a directory that already has results.

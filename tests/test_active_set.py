@@ -142,6 +142,8 @@ def test_condensed_rows_are_the_fast_problems_rows(aset, certs):
         X = c.Phi @ x0 + c.Gamma @ U
         z = np.concatenate([U, X[1:].ravel(), [0.0, 0.0]])
         rows = prob.A[prob._lin] @ z
+        # the rows on a_d,1 and eta_1 hold u_0 only; b carries their F A_d x_k (note 81)
+        rows[prob._lin_x0_rows - prob._lin.start] += prob._lin_x0_map @ x0
         np.testing.assert_allclose(c.C @ U + c.D @ x0, rows[c.plus], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(rows[c.minus], -rows[c.plus], rtol=0, atol=0)
     assert c.C.shape == (3 * certs["c-mpc"].polytope.rows.shape[0] * certs["c-mpc"].horizon, c.nu)

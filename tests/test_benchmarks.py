@@ -193,14 +193,43 @@ def _check_sweep_rows(rows, kinds, engines):
 
 def test_sweep_scaling_serial_smoke(sweep_bench, capsys):
     assert sweep_bench.main(["--cert-points", "2", "--cl-points", "1", "--workers", "0", "--duration", "1.0",
-                             "--json"]) == 0
-    rows = json.loads(capsys.readouterr().out)
-    _check_sweep_rows(rows, ["certificate", "closed-loop"], ["serial"])
+                             "--repeat", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    _check_sweep_rows(out["rounds"], ["certificate", "closed-loop"], ["serial"])
+    # one round: a serial run before and one after it
+    assert [(s["kind"], s["engine"], s["rounds"]) for s in out["summary"]] == [
+        ("certificate", "serial", 2), ("closed-loop", "serial", 2)]
+
+
+def test_sweep_scaling_summary_is_per_round():
+    """Speed-ups are summarised over rounds by their median; each round's ratio is its own."""
+    spec = importlib.util.spec_from_file_location("sweep_scaling_summary", SWEEP_SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    rows = [{"kind": "closed-loop", "engine": e, "speedup": sp, "overhead": 0.01, "cpu_overhead": 0.02,
+             "points_per_s": pps} for e, sp, pps in
+            [("serial", 1.0, 1.0), ("dask-2", 1.8, 1.8), ("serial", 1.0, 0.8), ("dask-2", 1.6, 1.28),
+             ("serial", 1.0, 0.9), ("dask-2", 1.75, 1.575)]]
+    (ser, d2) = module.summary(rows)
+    assert (ser["rounds"], ser["speedup_median"]) == (3, 1.0)
+    assert (d2["speedup_median"], d2["speedup_min"], d2["speedup_max"]) == (1.75, 1.6, 1.8)
+    assert d2["points_per_s_median"] == 1.575
+
+
+def test_sweep_scaling_refuses_bad_repeat(sweep_bench):
+    with pytest.raises(SystemExit):
+        sweep_bench.main(["--repeat", "0"])
 
 
 @pytest.mark.slow
 def test_sweep_scaling_dask_smoke(sweep_bench, capsys):
     assert sweep_bench.main(["--cert-points", "4", "--cl-points", "0", "--workers", "1", "--duration", "1.0",
-                             "--json"]) == 0
-    rows = json.loads(capsys.readouterr().out)
-    _check_sweep_rows(rows, ["certificate"], ["serial", "dask-1"])
+                             "--repeat", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    _check_sweep_rows(out["rounds"], ["certificate"], ["serial", "dask-1"])
+    assert [r["round"] for r in out["rounds"] if r["engine"] == "serial"] == [0, 1, 2]
+    for r in out["rounds"]:  # each dask-1 round over the geometric mean of the serial runs around it
+        if r["engine"] == "dask-1":
+            pps = {s["round"]: s["points_per_s"] for s in out["rounds"] if s["engine"] == "serial"}
+            ref = (pps[r["round"] - 1] * pps[r["round"]]) ** 0.5
+            assert r["speedup"] == pytest.approx(r["points_per_s"] / ref)

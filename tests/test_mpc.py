@@ -342,6 +342,33 @@ def test_solver_settings_reach_clarabel_in_both_back_ends(certs, paper, fast, fa
     assert fast_tight["c-mpc"].step(x, 0).iterations > fast["c-mpc"].step(x, 0).iterations
 
 
+@pytest.mark.parametrize("name", NAMES)
+def test_first_step_rows_bound_the_state_the_plant_reaches(name, fast, certs):
+    """Note 81: the rows on a_d,1 and eta_1 are written on u_0, with F A_d x_k in b, not on the predicted x_1.
+
+    The plant reaches (A_d x_k + B_d u_0) exactly; x_1 meets it only to the
+    solver's tolerance on the dynamics rows.  So those rows have no entry in
+    x_1's columns, and at any x_k their slack is rho_1 -+ F (A_d x_k + B_d u_0).
+    """
+    mpc, cert = fast[name], certs[name]
+    prob = mpc._problem
+    F, p, N = cert.polytope.rows, cert.polytope.rows.shape[0], cert.horizon
+    rows = prob._lin_x0_rows
+    assert rows.size == 4 * p  # +-F on a_d,1 and on eta_1
+    A_rows = prob.A[rows].toarray()
+    assert not np.any(A_rows[:, prob.nu :]), "first-step state rows must not involve x_1..x_N, sigma, tau"
+    rng = np.random.default_rng(5)
+    x0, U = rng.normal(size=STATE_DIM), rng.normal(size=(N, INPUT_DIM))
+    mpc.step(x0, 0)  # leaves b of step (x0, 0), scaled
+    s = max(float(np.linalg.norm(x0)), mpc._scale_floor)
+    x1 = cert.A_d @ x0 + cert.B_d @ U[0]
+    z = np.concatenate([U.ravel() / s, np.zeros(prob.nx + 2)])
+    slack = (prob.b - prob.A @ z)[rows] * s
+    want = np.concatenate([cert.rho_k[1] - F @ x1[ACCELERATION], cert.rho_k[1] + F @ x1[ACCELERATION],
+                           cert.rho_k[1] - F @ x1[FILTER], cert.rho_k[1] + F @ x1[FILTER]])
+    np.testing.assert_allclose(slack, want, rtol=1e-12, atol=1e-12)
+
+
 @pytest.mark.parametrize("backend", ["fast", "cvxpy", "active-set"])
 def test_step_does_not_depend_on_history(backend, certs, paper, request):
     """step(x, k) is a function of (x, k): the same call gives the same result whatever was solved before."""

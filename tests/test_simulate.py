@@ -317,6 +317,26 @@ def test_bad_inputs(mpc, paper, x_rest):
     assert r.t_fine.size == 6 and r.u.shape == (3, 3) and r.x.shape == (4, STATE_DIM)
 
 
+def test_cube_from_the_far_start_keeps_lemma1_between_samples(paper):
+    """Note 81: the cube (D-MPC) from 3x the rest error, first 20 steps (to t = 1 s).
+
+    With the rows on a_d,1 and eta_1 written on the predicted x_1, step 16
+    (t = 0.8 s) reached a_d,16 outside rho_16 U by 1.38e-6 m/s^2, beyond the 1e-6
+    allowance; on the state the plant reaches, by at most the solver's row
+    tolerance (4.4e-7 here).
+    """
+    from mpccert.study import study_initial_errors
+
+    ref = paper.reference()
+    x0 = study_initial_errors(ref)["rest x3"]
+    m = TrackingMPC(controller_certificate(paper, "d-mpc"))
+    r = simulate_outer_loop(m, ref, paper.margin(), x0, controller="d-mpc", steps=20)
+    worst = int(np.argmin(r.constraint_radius_fine - r.polytope_gauge_fine))
+    assert round(r.t_fine[worst] / m.certificate.model.h) == 16  # the binding step of the far start
+    failed = [(c.key, c.value, c.bound) for c in r.constraint_checks(1e-6) if not c.holds]
+    assert not failed
+
+
 # ================================================================= slow: the paper's three controllers
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["c-mpc", "d-mpc", "baseline"])

@@ -64,16 +64,18 @@ def base(base_file):
 
 @pytest.fixture(scope="module")
 def cluster():
-    import warnings
+    """The sweep's own LocalCluster (2 workers); every test using it is in one xdist group.
 
-    distributed = pytest.importorskip("distributed")
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Port .* is already in use")  # another cluster on the machine
-        cl = distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
-            silence_logs=50,
-        )
-    client = distributed.Client(cl)
+    README's test command runs ``--dist loadgroup``, so this module's cluster tests share one
+    xdist worker and one cluster: two 2-worker clusters on a 2-core machine would slow both.
+    """
+    pytest.importorskip("distributed")
+    from distributed import Client
+
+    from mpccert.sweep_engine import local_cluster
+
+    cl = local_cluster(2)
+    client = Client(cl)
     try:
         yield client
     finally:
@@ -296,6 +298,7 @@ def test_robustness_point_flags_a_certified_design_that_violates(base):
 
 
 # ------------------------------------------------------------------ the engine on a real LocalCluster
+@pytest.mark.xdist_group("dask-cluster")
 def test_dask_grid_equals_serial(cluster, base, tmp_path):
     axes = {"outer_loop.gamma": {"grid": [0.08, 0.12, 0.3]}, "outer_loop.h": {"grid": [0.05, 0.1]}}
     par = sweep_api(base, axes, client=cluster, out=tmp_path / "par", batch_size=2)
@@ -308,6 +311,7 @@ def test_dask_grid_equals_serial(cluster, base, tmp_path):
     assert any(r["holds"] for r in par) and not all(r["holds"] for r in par)
 
 
+@pytest.mark.xdist_group("dask-cluster")
 def test_hgamma_agrees_with_hgamma_grid(cluster, base):
     hs, gs = [0.05, 0.1], [0.08, 0.15, 0.25]
     res = sweep_api(base, {"outer_loop.h": {"grid": hs}, "outer_loop.gamma": {"grid": gs}}, client=cluster)
@@ -320,6 +324,7 @@ def test_hgamma_agrees_with_hgamma_grid(cluster, base):
     assert {r["hgamma_holds"] for r in res} == {True, False}
 
 
+@pytest.mark.xdist_group("dask-cluster")
 def test_a_point_that_raises_is_recorded_and_the_others_finish(cluster, base, tmp_path):
     res = sweep_api(base, {"outer_loop.gamma": {"grid": [0.1, -0.1, 0.12]}}, client=cluster, out=tmp_path, batch_size=1)
     assert len(res) == 3
@@ -333,6 +338,7 @@ def test_a_point_that_raises_is_recorded_and_the_others_finish(cluster, base, tm
     assert len(rows) == 3 and "ScenarioError" in [r for r in rows if r["error"]][0]["error"]
 
 
+@pytest.mark.xdist_group("dask-cluster")
 def test_interrupted_sweep_resumes_without_recomputing(cluster, base, tmp_path):
     axes = {"outer_loop.gamma": {"linspace": [0.06, 0.16, 6]}}
     spec = parse_sweep({"base": "x", "axes": axes}, base=base, source="resume")
@@ -362,6 +368,7 @@ def test_interrupted_sweep_resumes_without_recomputing(cluster, base, tmp_path):
     assert db.execute("SELECT COUNT(*) FROM points").fetchone()[0] == 6
 
 
+@pytest.mark.xdist_group("dask-cluster")
 def test_cli_contract_columns_and_plots(cluster, base_file, tmp_path, capsys):
     f = tmp_path / "s.toml"
     f.write_text(
@@ -419,6 +426,7 @@ def test_plots_line_and_histograms(tmp_path, base):
     assert "c-mpc: 2 runs, constraints kept in 1 (50.0%)" in md and "certified yet violated: 1" in md
 
 
+@pytest.mark.xdist_group("dask-cluster")
 def test_a_killed_worker_loses_no_point(cluster, base, tmp_path):
     axes = {"outer_loop.gamma": {"linspace": [0.07, 0.13, 8]}}
     spec = parse_sweep({"base": "x", "axes": axes, "compute": {"closed_loop": ["c-mpc"]}}, base=base, source="kill")
@@ -453,6 +461,7 @@ def test_a_killed_worker_loses_no_point(cluster, base, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("dask-cluster")
 def test_example_sweep_hgamma_agrees_with_hgamma_grid(cluster, tmp_path):
     spec = load_sweep(ROOT / "examples" / "sweep_hgamma.toml")
     res = run_sweep(spec, tmp_path, client=cluster)
@@ -596,6 +605,19 @@ def test_cascade_field_applies_the_disturbance_to_the_body(base):
     expect = -0.1 * 20.0 * np.array([0.0, 0.0, 1.0]) - np.asarray(vehicle.drag) * y[3:6] + [1.0, -0.5, 0.25]
     assert np.allclose(dy[3:6], expect, rtol=1e-12, atol=1e-15)
     assert np.all(dy[:3] == 0) and np.all(dy[6:15] == 0)
+
+
+def test_cascade_wind_lookup_is_linear_interpolation_of_the_gust_grid(base):
+    """The field's O(1) lookup of wind + gusts equals np.interp on the drawn grid, and holds the end values."""
+    d = PlantDisturbance(wind=(0.5, -1.0, 0.2), gust_std=(1.0, 0.5, 0.0), gust_tau=0.3, seed=4)
+    d.cascade_start(base.vehicle(), 40, 0.05)
+    st = d._state
+    tg, w = st["t_wind"], st["wind_grid"]
+    assert np.std(w[:, 0]) > 0.1  # gusts were drawn
+    rng = np.random.default_rng(2)
+    for t in [*rng.uniform(-0.1, 2.1, 200), 0.0, 2.0, *tg[[1, 17, -2]]]:
+        want = [np.interp(t, tg, w[:, i]) for i in range(3)]
+        np.testing.assert_allclose(d._wind_at(float(t)), want, rtol=1e-13, atol=1e-13)
 
 
 def test_cascade_with_a_nominal_disturbance_is_the_nominal_cascade(base):

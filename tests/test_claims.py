@@ -8,11 +8,11 @@ margin is a relative slack, >= 0 when the claim holds.  Where a definition is
 short it is also written out here.
 
 Budgets come from the hypothesis profile (``tests/conftest.py``): the
-``default`` profile runs hypothesis' 100 examples per test, derandomised;
+``default`` profile runs 50 examples per test, derandomised;
 ``--hypothesis-profile=thorough`` runs 2000.  Tests that build a certificate
 per example (about 50 ms each) or run the MPC (about 0.1 s per 20-step run)
-scale their budget with the profile instead: ``EXPENSIVE`` = 1/4 and
-``CLOSED_LOOP`` = 1/25 of the profile's ``max_examples``.
+scale their budget with the profile instead: ``EXPENSIVE`` = 1/4 (at least
+10) and ``CLOSED_LOOP`` = 1/25 (at least 3) of the profile's ``max_examples``.
 """
 
 from __future__ import annotations

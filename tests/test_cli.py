@@ -122,12 +122,19 @@ def test_bad_input_exits_2_with_one_line(capsys, argv, fragment):
     assert "Traceback" not in err
 
 
-def test_argparse_errors_exit_2_one_line():
-    for argv in (["frobnicate"], ["certify", "--scenario", "nope"], []):
-        proc = subprocess.run([sys.executable, "-m", "mpccert", *argv], capture_output=True, text=True)
-        assert proc.returncode == 2
-        assert proc.stderr.strip().startswith("mpccert: error:")
-        assert "Traceback" not in proc.stderr
+def test_argparse_errors_exit_2_one_line(capsys):
+    # the real entry point once (python -m mpccert); the other argument errors in process (same parser)
+    proc = subprocess.run([sys.executable, "-m", "mpccert", "frobnicate"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith("mpccert: error:")
+    assert "Traceback" not in proc.stderr
+    for argv in (["certify", "--scenario", "nope"], []):
+        with pytest.raises(SystemExit) as info:
+            main(argv)
+        assert info.value.code == 2
+        err = capsys.readouterr().err
+        assert err.strip().startswith("mpccert: error:") and len(err.strip().splitlines()) == 1
+        assert "Traceback" not in err
 
 
 def test_bad_scenario_value_exits_2(capsys, tmp_path):
@@ -186,8 +193,13 @@ def test_json_keys_are_ascii_and_keep_the_labels(capsys):
     assert hg["equation_labels"] == ["h/gam cons"] and hg["equation"].startswith("eq. (38)")
 
 
-def test_simulate_cascade_json_and_initial_error(capsys):
-    code, out, _ = run(capsys, "simulate", "--scenario", "paper", "--cascade", "--controller", "baseline", "--json",
+def test_simulate_cascade_json_and_initial_error(capsys, tmp_path):
+    # the paper scenario cut to its first 5 s (the full cascade is a slow test of test_cascade)
+    text = (ROOT / "examples" / "paper.toml").read_text()
+    assert "duration = 25.0" in text
+    short = tmp_path / "paper_5s.toml"
+    short.write_text(text.replace("duration = 25.0", "duration = 5.0"))
+    code, out, _ = run(capsys, "simulate", str(short), "--cascade", "--controller", "baseline", "--json",
                        "--initial-error", "0.1,-0.1,0.1,0,0,0")
     assert code == 0
     (d,) = json.loads(out)

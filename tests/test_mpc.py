@@ -388,14 +388,15 @@ def test_backend_solves_every_admissible_state(backend, certs, request):
     """Theorem 2: the problem is feasible for every admissible state; strictly convex, so it has a solution.
 
     A non-optimal status is a numerical failure of the back end (the step
-    then falls back to sat(Kx)).  Seeded sample, 40 states per controller,
-    default tolerances.
+    then falls back to sat(Kx)).  Seeded sample, default tolerances: 40 states
+    per controller, 15 for cvxpy (the modelling layer costs ~50 ms a solve;
+    its solver is the fast back end's Clarabel, which sees all 40).
     """
     failures = []
     for name in NAMES:
         mpc = TrackingMPC(certs[name], backend=backend)  # fresh: no history
         rng = np.random.default_rng(777)
-        for x, k in random_admissible(rng, certs[name], 40):
+        for x, k in random_admissible(rng, certs[name], 15 if backend == "cvxpy" else 40):
             s = mpc.step(x, k)
             if not s.optimal:
                 failures.append((name, k, s.raw_status[:40]))

@@ -64,10 +64,11 @@ def base(base_file):
 
 @pytest.fixture(scope="module")
 def cluster():
-    """The sweep's own LocalCluster (2 workers); every test using it is in one xdist group.
+    """The sweep's own LocalCluster (2 workers).
 
-    README's test command runs ``--dist loadgroup``, so this module's cluster tests share one
-    xdist worker and one cluster: two 2-worker clusters on a 2-core machine would slow both.
+    conftest.SHARED_FIXTURES puts every test using it in one xdist group, and README's test
+    command runs ``--dist loadgroup``: this module's cluster tests share one xdist worker and
+    one cluster (two 2-worker clusters on a 2-core machine would slow both).
     """
     pytest.importorskip("distributed")
     from distributed import Client
@@ -298,7 +299,6 @@ def test_robustness_point_flags_a_certified_design_that_violates(base):
 
 
 # ------------------------------------------------------------------ the engine on a real LocalCluster
-@pytest.mark.xdist_group("dask-cluster")
 def test_dask_grid_equals_serial(cluster, base, tmp_path):
     axes = {"outer_loop.gamma": {"grid": [0.08, 0.12, 0.3]}, "outer_loop.h": {"grid": [0.05, 0.1]}}
     par = sweep_api(base, axes, client=cluster, out=tmp_path / "par", batch_size=2)
@@ -311,7 +311,6 @@ def test_dask_grid_equals_serial(cluster, base, tmp_path):
     assert any(r["holds"] for r in par) and not all(r["holds"] for r in par)
 
 
-@pytest.mark.xdist_group("dask-cluster")
 def test_hgamma_agrees_with_hgamma_grid(cluster, base):
     hs, gs = [0.05, 0.1], [0.08, 0.15, 0.25]
     res = sweep_api(base, {"outer_loop.h": {"grid": hs}, "outer_loop.gamma": {"grid": gs}}, client=cluster)
@@ -324,7 +323,6 @@ def test_hgamma_agrees_with_hgamma_grid(cluster, base):
     assert {r["hgamma_holds"] for r in res} == {True, False}
 
 
-@pytest.mark.xdist_group("dask-cluster")
 def test_a_point_that_raises_is_recorded_and_the_others_finish(cluster, base, tmp_path):
     res = sweep_api(base, {"outer_loop.gamma": {"grid": [0.1, -0.1, 0.12]}}, client=cluster, out=tmp_path, batch_size=1)
     assert len(res) == 3
@@ -338,7 +336,6 @@ def test_a_point_that_raises_is_recorded_and_the_others_finish(cluster, base, tm
     assert len(rows) == 3 and "ScenarioError" in [r for r in rows if r["error"]][0]["error"]
 
 
-@pytest.mark.xdist_group("dask-cluster")
 def test_interrupted_sweep_resumes_without_recomputing(cluster, base, tmp_path):
     axes = {"outer_loop.gamma": {"linspace": [0.06, 0.16, 6]}}
     spec = parse_sweep({"base": "x", "axes": axes}, base=base, source="resume")
@@ -368,7 +365,6 @@ def test_interrupted_sweep_resumes_without_recomputing(cluster, base, tmp_path):
     assert db.execute("SELECT COUNT(*) FROM points").fetchone()[0] == 6
 
 
-@pytest.mark.xdist_group("dask-cluster")
 def test_cli_contract_columns_and_plots(cluster, base_file, tmp_path, capsys):
     f = tmp_path / "s.toml"
     f.write_text(
@@ -426,7 +422,6 @@ def test_plots_line_and_histograms(tmp_path, base):
     assert "c-mpc: 2 runs, constraints kept in 1 (50.0%)" in md and "certified yet violated: 1" in md
 
 
-@pytest.mark.xdist_group("dask-cluster")
 def test_a_killed_worker_loses_no_point(cluster, base, tmp_path):
     axes = {"outer_loop.gamma": {"linspace": [0.07, 0.13, 8]}}
     spec = parse_sweep({"base": "x", "axes": axes, "compute": {"closed_loop": ["c-mpc"]}}, base=base, source="kill")
@@ -461,7 +456,6 @@ def test_a_killed_worker_loses_no_point(cluster, base, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("dask-cluster")
 def test_example_sweep_hgamma_agrees_with_hgamma_grid(cluster, tmp_path):
     spec = load_sweep(ROOT / "examples" / "sweep_hgamma.toml")
     res = run_sweep(spec, tmp_path, client=cluster)

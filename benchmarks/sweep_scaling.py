@@ -95,12 +95,19 @@ def _cluster_cpu(client: Any) -> dict[str, float]:
     me, mine = _pid_cpu()
     out = {"client": mine, "workers": 0.0, "other": 0.0}
     if client is not None:
+        # os.getpid and time.process_time travel by reference (importable everywhere), not this
+        # script's own functions, which a worker cannot import when the script is loaded as a module
+        def pairs(**kw: Any) -> list[tuple[int, float]]:
+            pids, cpus = client.run(os.getpid, **kw), client.run(time.process_time, **kw)
+            return [(pids[a], cpus[a]) for a in pids]
+
         seen = {me}
-        for pid, cpu in client.run(_pid_cpu).values():
+        for pid, cpu in pairs():
             if pid not in seen:
                 seen.add(pid)
                 out["workers"] += cpu
-        for pid, cpu in [client.run_on_scheduler(_pid_cpu), *client.run(_pid_cpu, nanny=True).values()]:
+        sched = (client.run_on_scheduler(os.getpid), client.run_on_scheduler(time.process_time))
+        for pid, cpu in [sched, *pairs(nanny=True)]:
             if pid not in seen:
                 seen.add(pid)
                 out["other"] += cpu
@@ -129,6 +136,31 @@ def _row(kind: str, engine: str, workers: int, res: Any, elapsed: float, startup
         "cpu_by_process_s": cpu,
         "errors": len(res.errors),
     }
+
+
+def _serial_in_fresh_process(kind: str, n: int, duration: float | None) -> dict[str, Any]:
+    """``_time_serial`` in a new Python process, as ``mpccert sweep --serial`` runs.
+
+    A serial run inside this long-lived process, which by then holds the
+    Dask client's state and every earlier run's objects, cost 5-20 % more
+    CPU per point than the same run in a fresh process (1.37-1.54 s against
+    1.14-1.55 s in a one-worker cluster); the baseline is the fresh process.
+    It inherits this process's environment (one BLAS thread unless
+    ``--native-blas``).
+    """
+    import subprocess
+
+    argv = [sys.executable, str(Path(__file__).resolve()), "--serial-row", kind, str(n),
+            "" if duration is None else repr(duration)]
+    proc = subprocess.run(argv, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the serial run failed (exit {proc.returncode}): {proc.stderr.strip()[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _serial_row(kind: str, n: int, duration: float | None) -> dict[str, Any]:
+    spec = _spec(kind, n, duration)
+    return _time_serial(kind, spec, _payload(_warm_point(spec)))
 
 
 def _time_serial(kind: str, spec: Any, warm: tuple[Any, ...]) -> dict[str, Any]:
@@ -187,12 +219,12 @@ def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, 
     spec = _spec(kind, n, duration)
     warm = _payload(_warm_point(spec))
     rows = []
-    before = _time_serial(kind, spec, warm)
+    before = _serial_in_fresh_process(kind, n, duration)
     before["round"] = 0
     rows.append(before)
     for rnd in range(1, repeat + 1):
         dask = [_time_dask(kind, spec, warm, nw, batch_size, profile) for nw in workers_list]
-        after = _time_serial(kind, spec, warm)
+        after = _serial_in_fresh_process(kind, n, duration)
         ref_pps = math.sqrt(before["points_per_s"] * after["points_per_s"])
         ref_cpu = math.sqrt(before["total_cpu_ms"] * after["total_cpu_ms"])
         for r in dask:
@@ -225,6 +257,11 @@ def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["--serial-row"]:  # the child of _serial_in_fresh_process: one serial row as JSON
+        kind, n, duration = argv[1], int(argv[2]), (float(argv[3]) if argv[3] else None)
+        print(json.dumps(_serial_row(kind, n, duration)))
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print a JSON list of rows")
     ap.add_argument("--cert-points", type=int, default=64, help="certificate-only points (default 64)")

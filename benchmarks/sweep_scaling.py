@@ -4,7 +4,8 @@ r"""Throughput of ``mpccert sweep``: points per second, serial against 1 and 2 D
 Usage::
 
     python benchmarks/sweep_scaling.py [--json] [--cert-points N] [--cl-points N]
-        [--workers 1,2] [--duration S] [--batch-size B]
+        [--workers 1,2] [--duration S] [--batch-size B] [--repeat R]
+        [--no-independent] [--native-blas] [--profile]
 
 Two kinds of point on the bundled paper scenario (its duration may be cut
 with ``--duration`` to make a quick run):
@@ -15,11 +16,16 @@ with ``--duration`` to make a quick run):
 * ``closed-loop`` -- the same grid, certificate plus the C-MPC outer-loop
   closed loop over the whole run.
 
-For each engine (``serial``: in this process, no Dask; ``dask-N``: a
-``LocalCluster`` of N worker processes, one thread each) the cluster is
-started and every worker is warmed up (it evaluates one point outside the
-timed set, so the reference's lambdified functions and the margin are built)
-before the timed sweep; start-up is reported separately.
+For each engine (``serial``: a fresh Python process, no Dask, as
+``mpccert sweep --serial``; ``dask-N``: a ``LocalCluster`` of N worker
+processes, one thread each; ``indep-N``: N fresh serial processes with 1/N
+of the points each, started together -- the machine's ceiling, which no
+engine can beat) every process is warmed up (it evaluates one point outside
+the timed set, so the reference's lambdified functions and the margin are
+built) before the timed sweep; start-up is reported separately.  The order
+is serial, then (dask-N..., indep-N..., serial) for each of ``--repeat``
+rounds; a round's speed-ups are over the geometric mean of the serial runs
+before and after it, because the machine's speed drifts.
 
 Columns: ``points_per_s``; ``speedup`` over serial; ``compute_s`` (sum of the
 points' own wall times, as measured inside the workers); ``overhead`` =
@@ -54,14 +60,15 @@ if __name__ == "__main__" and "--native-blas" not in sys.argv[1:]:
 import numpy as np  # noqa: E402  (after the BLAS environment is set)
 
 
-def _spec(kind: str, n: int, duration: float | None) -> Any:
+def _spec(kind: str, n: int, duration: float | None, part: tuple[int, int] = (0, 1)) -> Any:
+    """The benchmark's sweep: ``n`` values of γ; ``part = (k, w)`` keeps every w-th from the k-th."""
     from mpccert import paper_scenario
     from mpccert.sweeps import parse_sweep
 
     base = paper_scenario()
     if duration is not None:
         base = base.updated({"duration": duration})
-    gammas = [float(g) for g in np.linspace(0.06, 0.12, n)]
+    gammas = [float(g) for g in np.linspace(0.06, 0.12, n)][part[0] :: part[1]]
     compute = {"certificate": True} if kind == "certificate" else {"certificate": True, "closed_loop": ["c-mpc"]}
     return parse_sweep({"base": "x", "axes": {"outer_loop.gamma": {"grid": gammas}}, "compute": compute},
                        base=base, source=f"bench-{kind}")
@@ -158,24 +165,71 @@ def _serial_in_fresh_process(kind: str, n: int, duration: float | None) -> dict[
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def _serial_row(kind: str, n: int, duration: float | None) -> dict[str, Any]:
-    spec = _spec(kind, n, duration)
-    return _time_serial(kind, spec, _payload(_warm_point(spec)))
+def _serial_row(kind: str, n: int, duration: float | None, part: tuple[int, int] = (0, 1),
+                start_at: float | None = None) -> dict[str, Any]:
+    spec = _spec(kind, n, duration, part)
+    return _time_serial(kind, spec, _payload(_warm_point(spec)), start_at)
 
 
-def _time_serial(kind: str, spec: Any, warm: tuple[Any, ...]) -> dict[str, Any]:
+def _independent(kind: str, n: int, duration: float | None, w: int) -> dict[str, Any]:
+    """The machine's ceiling: ``w`` independent serial processes, each with 1/w of the points, at once.
+
+    No engine can beat this on the machine: it has no scheduler, no client,
+    no communication, only the cores.  Each process warms up, then waits for
+    a common start time (``time.time()``, 15 s ahead), so the runs overlap;
+    the elapsed time is the slowest process's.  On the project's VM the two
+    vCPUs are not equally fast (a pure-Python loop pinned with ``taskset``
+    took 3.0-3.4 s on CPU 0 and 3.7-4.2 s on CPU 1), which this row shows
+    and a serial baseline does not.
+    """
+    import subprocess
+
+    start_at = time.time() + 15.0
+    procs = [subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--serial-row", kind, str(n),
+                               "" if duration is None else repr(duration), f"{k}/{w}", repr(start_at)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in range(w)]
+    rows = []
+    for pr in procs:
+        out, err = pr.communicate()
+        if pr.returncode != 0:
+            raise RuntimeError(f"an independent serial run failed (exit {pr.returncode}): {err.strip()[-2000:]}")
+        rows.append(json.loads(out.strip().splitlines()[-1]))
+    late = max(r["late_s"] for r in rows)
+    elapsed = max(r["elapsed_s"] + r["late_s"] for r in rows)
+    pts = sum(r["points"] for r in rows)
+    compute = sum(r["compute_s"] for r in rows)
+    cpu = sum(r["total_cpu_ms"] * r["points"] for r in rows) / pts
+    point_cpu = sum(r["point_cpu_ms"] * r["points"] for r in rows) / pts
+    return {
+        "kind": kind, "engine": f"indep-{w}", "workers": w, "points": pts, "elapsed_s": elapsed,
+        "startup_s": max(r["startup_s"] for r in rows), "points_per_s": pts / elapsed, "compute_s": compute,
+        "compute_per_point_ms": 1e3 * compute / pts, "overhead": (elapsed * w - compute) / compute,
+        "point_cpu_ms": point_cpu, "process_cpu_ms": cpu, "total_cpu_ms": cpu,
+        "cpu_overhead": (cpu - point_cpu) / point_cpu, "cpu_by_process_s": {}, "errors": sum(r["errors"] for r in rows),
+        "late_s": late,
+    }
+
+
+def _time_serial(kind: str, spec: Any, warm: tuple[Any, ...], start_at: float | None = None) -> dict[str, Any]:
     from mpccert.sweep_engine import _run_batch, run_sweep
 
     base_dict = spec.base.to_dict()
     t0 = time.perf_counter()
     _run_batch(base_dict, spec.base.source, spec.compute.to_dict(), [warm])
     startup = time.perf_counter() - t0
+    late = 0.0
+    if start_at is not None:  # an independent run: start with the others
+        wait = start_at - time.time()
+        if wait > 0:
+            time.sleep(wait)
+        else:
+            late = -wait
     cpu0 = _cluster_cpu(None)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         res = run_sweep(spec, Path(tmp), engine="serial")
     el = time.perf_counter() - t0
-    return _row(kind, "serial", 0, res, el, startup, cpu0, _cluster_cpu(None))
+    return {**_row(kind, "serial", 0, res, el, startup, cpu0, _cluster_cpu(None)), "late_s": late}
 
 
 def _time_dask(kind: str, spec: Any, warm: tuple[Any, ...], nw: int, batch_size: int | None,
@@ -207,10 +261,10 @@ def _time_dask(kind: str, spec: Any, warm: tuple[Any, ...], nw: int, batch_size:
 
 
 def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, batch_size: int | None,
-        profile: bool = False, repeat: int = 1) -> list[dict[str, Any]]:
+        profile: bool = False, repeat: int = 1, independent: bool = True) -> list[dict[str, Any]]:
     """Rows of one kind of point: ``repeat`` rounds, each bracketed by serial runs.
 
-    The order is serial, (dask-N ..., serial) x repeat: every round's Dask runs
+    The order is serial, (dask-N ..., indep-N ..., serial) x repeat: every round's runs
     lie between two serial runs, and their speed-up is taken over the geometric
     mean of those two.  The project's VM drifts by 10-25 % within minutes (a
     serial point took 1.01 s in one round and 1.57 s two rounds later); a ratio
@@ -224,6 +278,8 @@ def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, 
     rows.append(before)
     for rnd in range(1, repeat + 1):
         dask = [_time_dask(kind, spec, warm, nw, batch_size, profile) for nw in workers_list]
+        if independent:
+            dask += [_independent(kind, n, duration, nw) for nw in workers_list if nw > 1]
         after = _serial_in_fresh_process(kind, n, duration)
         ref_pps = math.sqrt(before["points_per_s"] * after["points_per_s"])
         ref_cpu = math.sqrt(before["total_cpu_ms"] * after["total_cpu_ms"])
@@ -234,6 +290,9 @@ def run(kind: str, n: int, workers_list: Sequence[int], duration: float | None, 
             # the serial point's CPU against this engine's CPU per point (every process) spread over its workers
             r["projected_speedup"] = r["workers"] * ref_cpu / r["total_cpu_ms"]
         after["round"] = rnd
+        for r in dask:  # the Dask engine against the machine's ceiling, same round
+            ceiling = [c for c in dask if c["engine"] == f"indep-{r['workers']}"]
+            r["of_ceiling"] = r["points_per_s"] / ceiling[0]["points_per_s"] if ceiling else None
         rows += dask + [after]
         before = after
     for r in rows:
@@ -252,15 +311,19 @@ def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                     "speedup_min": min(sp), "speedup_max": max(sp),
                     "overhead_median": statistics.median(r["overhead"] for r in rs),
                     "cpu_overhead_median": statistics.median(r["cpu_overhead"] for r in rs),
-                    "points_per_s_median": statistics.median(r["points_per_s"] for r in rs)})
+                    "points_per_s_median": statistics.median(r["points_per_s"] for r in rs),
+                    "of_ceiling_median": (statistics.median(r["of_ceiling"] for r in rs)
+                                          if all(r.get("of_ceiling") is not None for r in rs) else None)})
     return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["--serial-row"]:  # the child of _serial_in_fresh_process: one serial row as JSON
+    if argv[:1] == ["--serial-row"]:  # a child of _serial_in_fresh_process or _independent: one row as JSON
         kind, n, duration = argv[1], int(argv[2]), (float(argv[3]) if argv[3] else None)
-        print(json.dumps(_serial_row(kind, n, duration)))
+        k, w = (int(v) for v in argv[4].split("/")) if len(argv) > 4 else (0, 1)
+        start_at = float(argv[5]) if len(argv) > 5 else None
+        print(json.dumps(_serial_row(kind, n, duration, (k, w), start_at)))
         return 0
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print a JSON list of rows")
@@ -273,6 +336,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="keep Dask's statistical profiler on in the workers (the sweep turns it off)")
     ap.add_argument("--repeat", type=int, default=3,
                     help="rounds of the worker counts, each between two serial runs (default 3)")
+    ap.add_argument("--no-independent", action="store_true",
+                    help="skip the indep-N rows (N independent serial processes at once: the machine's ceiling)")
     ap.add_argument("--native-blas", action="store_true",
                     help="serial baseline with the BLAS library's default threads (default: one, as the workers)")
     args = ap.parse_args(argv)
@@ -291,10 +356,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     if args.cert_points:
         rows += run("certificate", args.cert_points, workers, args.duration, args.batch_size, args.profile,
-                    args.repeat)
+                    args.repeat, not args.no_independent)
     if args.cl_points:
         rows += run("closed-loop", args.cl_points, workers, args.duration, args.batch_size, args.profile,
-                    args.repeat)
+                    args.repeat, not args.no_independent)
     summ = summary(rows)
     if args.json:
         print(json.dumps({"rounds": rows, "summary": summ}, indent=2))
@@ -322,11 +387,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("Over the rounds (speed-up over the geometric mean of the serial runs just before and after; issue 14:"
           " dask-2 closed loop >= 1.7x, cpu ovh <= 5 %):")
     print(f"{'kind':<12} {'engine':<8} {'rounds':>6} {'speedup med':>11} {'[min, max]':>14} {'points/s med':>12} "
-          f"{'overhead med':>12} {'cpu ovh med':>11}")
+          f"{'overhead med':>12} {'cpu ovh med':>11} {'of indep med':>12}")
     for r in summ:
+        ceil = "" if r["of_ceiling_median"] is None else format(r["of_ceiling_median"], ".1%")
         print(f"{r['kind']:<12} {r['engine']:<8} {r['rounds']:>6d} {r['speedup_median']:>11.2f} "
               f"{'[' + format(r['speedup_min'], '.2f') + ', ' + format(r['speedup_max'], '.2f') + ']':>14} "
-              f"{r['points_per_s_median']:>12.2f} {r['overhead_median']:>12.1%} {r['cpu_overhead_median']:>11.1%}")
+              f"{r['points_per_s_median']:>12.2f} {r['overhead_median']:>12.1%} {r['cpu_overhead_median']:>11.1%} "
+              f"{ceil:>12}")
+    print("indep-N: N independent serial processes, 1/N of the points each, started together: no engine can do better"
+          " on this machine;")
+    print("  of indep = this engine's points/s over indep-N's in the same round.")
     return 0
 
 

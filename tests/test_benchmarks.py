@@ -233,3 +233,12 @@ def test_sweep_scaling_dask_smoke(sweep_bench, capsys):
             pps = {s["round"]: s["points_per_s"] for s in out["rounds"] if s["engine"] == "serial"}
             ref = (pps[r["round"] - 1] * pps[r["round"]]) ** 0.5
             assert r["speedup"] == pytest.approx(r["points_per_s"] / ref)
+
+
+@pytest.mark.slow
+def test_sweep_scaling_independent_ceiling(sweep_bench):
+    """indep-2: two serial processes with half the points each, started together; their rows add up."""
+    row = sweep_bench._independent("certificate", 4, 1.0, 2)
+    assert row["engine"] == "indep-2" and row["points"] == 4 and row["errors"] == 0
+    assert row["late_s"] == 0.0  # both started at the common time
+    assert row["points_per_s"] == pytest.approx(4 / row["elapsed_s"])

@@ -268,7 +268,7 @@ def _default_batch_size(n: int, workers: int, heavy: bool = False) -> int:
     # about four tasks per worker for load balance, at most 8 certificate points (tens of ms each) per task;
     # a closed-loop point (about a second) is a task of its own: a task costs the engine a few ms, while a
     # batch of two left one worker idle for up to a point at the end of a sweep (issue 14: 16 points on
-    # 2 workers, 1.65x with batches of 2; see benchmarks/sweep_scaling.py)
+    # 2 workers; see benchmarks/sweep_scaling.py and docs/sweep.md, "Throughput")
     if heavy:
         return 1
     return max(1, min(8, math.ceil(n / max(1, 4 * workers))))

@@ -142,6 +142,10 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+MAX_DRAG = 1e6
+"""Largest mass-normalised drag entry [1/s] a scenario accepts (``vehicle.drag``)."""
+
+
 def _preview(value: Any, limit: int = 80) -> str:
     """``repr(value)`` cut to ``limit`` characters with an ellipsis (messages never echo a huge value)."""
     try:
@@ -312,6 +316,14 @@ def _check_values(values: dict[str, dict[str, Any]], source: str) -> None:
     for i, d in enumerate(veh["drag"]):
         if not d > 0:
             raise fail(f"vehicle.drag[{i}]", d, "must be > 0 (mass-normalised drag in 1/s; the paper assumes d > 0)")
+        if d > MAX_DRAG:
+            # beyond it the reference's g is lost in rounding against D v, and the heading construction
+            # reports a singular attitude instead of naming the drag (found by fuzzing, issue 10)
+            raise fail(
+                f"vehicle.drag[{i}]", d,
+                f"must be at most {MAX_DRAG:g} 1/s (a terminal speed g/d below {9.81 / MAX_DRAG:.0e} m/s describes no "
+                "vehicle)", "The paper: 0.26 to 0.42 1/s.",
+            )
         if not d * h > 10 * DEFAULT_CIRCLE_TOL:
             raise fail(
                 f"vehicle.drag[{i}]", d,

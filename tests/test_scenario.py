@@ -184,6 +184,9 @@ def test_updated_revalidates_and_round_trips(paper):
         (lambda d: (d.update(duration=150.0), d["simulation"].update(substeps=1000)), r"3000 \* 1000 = 3000000 RK4 steps is above the cap"),
         (lambda d: d["vehicle"].update(J=[1.0, -1.0, 1.0]), r"vehicle\.J must be positive definite"),
         (lambda d: d["vehicle"].update(drag=[2.6e-7, 0.28, 0.42]), r"vehicle\.drag\[0\] is too small for outer_loop\.h"),
+        # absurd drag was reported as a singular heading (g lost in rounding against D v): now named
+        (lambda d: d["vehicle"].update(drag=[4e299, 0.28, 0.42]), r"vehicle\.drag\[0\] must be at most 1e\+06 1/s"),
+        (lambda d: d["vehicle"].update(drag=[0.26, 0.28, 1.000001e6]), r"vehicle\.drag\[2\] must be at most"),
         (lambda d: d["outer_loop"].update(R=[1.0, 1.0, 1e-14]), r"outer_loop\.R has condition number"),
         (lambda d: d["inner_loop"].update(K_R_factor=0.0), r"inner_loop\.K_R_factor must be > 0"),
         (lambda d: d["inner_loop"].update(k=[1.0, -5.0, 1.0]), r"inner_loop\.k\[1\] must be > 0"),
@@ -202,6 +205,15 @@ def test_caps_and_ranges_name_the_key(edit, match):
         parse_scenario(d, source="s.toml")
     assert str(info.value).startswith("s.toml: ")
     assert len(str(info.value)) < 700
+
+
+def test_drag_at_its_cap_is_accepted():
+    """vehicle.drag = 1e6 1/s is the largest accepted; the check is d <= MAX_DRAG, not d < MAX_DRAG."""
+    from mpccert._scenario_schema import MAX_DRAG
+
+    d = copy.deepcopy(_paper_dict())
+    d["vehicle"]["drag"] = [MAX_DRAG, 0.28, 0.42]
+    assert parse_scenario(d, source="s.toml")["vehicle.drag"][0] == MAX_DRAG == 1e6
 
 
 def test_the_paper_is_far_inside_the_caps():

@@ -321,7 +321,7 @@ def _check_values(values: dict[str, dict[str, Any]], source: str) -> None:
             # reports a singular attitude instead of naming the drag (found by fuzzing, issue 10)
             raise fail(
                 f"vehicle.drag[{i}]", d,
-                f"must be at most {MAX_DRAG:g} 1/s (a terminal speed g/d below {9.81 / MAX_DRAG:.0e} m/s describes no "
+                f"must be at most {MAX_DRAG:g} 1/s (a terminal speed g/d below {g / MAX_DRAG:.0e} m/s describes no "
                 "vehicle)", "The paper: 0.26 to 0.42 1/s.",
             )
         if not d * h > 10 * DEFAULT_CIRCLE_TOL:

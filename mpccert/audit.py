@@ -180,11 +180,11 @@ def _s_theorem1(c: _Context) -> Any:
 def _s_lemma1(c: _Context) -> Any:
     from hypothesis import strategies as st
 
-    from .strategies import critical_indices, points_in_polytope
+    from .strategies import points_in_polytope, sample_index
 
     @st.composite
     def draw(d: Any) -> tuple[int, FloatArray, FloatArray, FloatArray, float]:
-        k = d(st.one_of(st.sampled_from(critical_indices(c.cert)), st.integers(0, c.rho.size - 1)), label="k")
+        k = d(sample_index(c.cert, c.rho.size - 1), label="k")
         pts = points_in_polytope(c.P, float(c.rho[k]))
         return k, d(pts, label="a_d"), d(pts, label="eta"), d(pts, label="u"), d(st.floats(0.0, c.model.h), label="tau")
 
@@ -195,11 +195,11 @@ def _s_next(c: _Context) -> Any:
     """(k, a_d, eta, target) with a_d, eta in rho(k) P and target in rho(k+1) P."""
     from hypothesis import strategies as st
 
-    from .strategies import critical_indices, points_in_polytope
+    from .strategies import points_in_polytope, sample_index
 
     @st.composite
     def draw(d: Any) -> tuple[int, FloatArray, FloatArray, FloatArray]:
-        k = d(st.one_of(st.sampled_from(critical_indices(c.cert)), st.integers(0, c.rho.size - 2)), label="k")
+        k = d(sample_index(c.cert, c.rho.size - 2), label="k")
         now = points_in_polytope(c.P, float(c.rho[k]))
         return k, d(now, label="a_d"), d(now, label="eta"), d(points_in_polytope(c.P, float(c.rho[k + 1])), label="target")
 

@@ -269,13 +269,13 @@ def admissible_ball_states(certificate: Any, *, scale_min: float = 1e-3, scale_m
     """
     from hypothesis import strategies as st
 
-    from .strategies import critical_indices
+    from .strategies import sample_index
 
     rho_k = np.asarray(certificate.rho_k, dtype=np.float64)
     last = int(rho_k.size) - 2
     if not (0 < scale_min <= scale_max and math.isfinite(scale_max)):
         raise InvalidParameterError(f"scale_min, scale_max must satisfy 0 < min <= max < inf; got {scale_min!r}, {scale_max!r}.")
-    index = st.one_of(st.sampled_from(critical_indices(certificate)), st.integers(0, last))
+    index = sample_index(certificate, last)
 
     @st.composite
     def state(draw: Any) -> tuple[int, FloatArray]:
@@ -297,11 +297,11 @@ def admissible_ball_states(certificate: Any, *, scale_min: float = 1e-3, scale_m
 def _s_lemma1(c: Any) -> Any:
     from hypothesis import strategies as st
 
-    from .strategies import critical_indices
+    from .strategies import sample_index
 
     @st.composite
     def draw(d: Any) -> tuple[int, FloatArray, FloatArray, FloatArray, float]:
-        k = d(st.one_of(st.sampled_from(critical_indices(c.cert)), st.integers(0, c.rho.size - 1)), label="k")
+        k = d(sample_index(c.cert, c.rho.size - 1), label="k")
         pts = points_in_ball(float(c.rho[k]))
         return k, d(pts, label="a_d"), d(pts, label="eta"), d(pts, label="u"), d(st.floats(0.0, c.model.h), label="tau")
 
@@ -311,11 +311,11 @@ def _s_lemma1(c: Any) -> Any:
 def _s_next(c: Any) -> Any:
     from hypothesis import strategies as st
 
-    from .strategies import critical_indices
+    from .strategies import sample_index
 
     @st.composite
     def draw(d: Any) -> tuple[int, FloatArray, FloatArray, FloatArray]:
-        k = d(st.one_of(st.sampled_from(critical_indices(c.cert)), st.integers(0, c.rho.size - 2)), label="k")
+        k = d(sample_index(c.cert, c.rho.size - 2), label="k")
         a_d, eta = d(ball_state_pairs(float(c.rho[k])), label="a_d, eta")
         return k, a_d, eta, d(points_in_ball(float(c.rho[k + 1])), label="target")
 

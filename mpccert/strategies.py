@@ -70,6 +70,7 @@ __all__ = [
     "states",
     "admissible_states",
     "critical_indices",
+    "sample_index",
     "certificates",
     "scenario_certificates",
     "PiecewiseLinearThrust",
@@ -505,9 +506,13 @@ def critical_indices(certificate: Certificate) -> list[int]:
     return sorted({min(max(int(k), 0), last) for k in ks})
 
 
-def _sample_index(certificate: Certificate) -> st.SearchStrategy[int]:
-    """Half the time a critical index (:func:`critical_indices`), otherwise any k."""
-    last = int(certificate.rho_k.size) - 2
+def sample_index(certificate: Certificate, last: int | None = None) -> st.SearchStrategy[int]:
+    """Half the time a critical index (:func:`critical_indices`), otherwise any k in ``0 .. last``.
+
+    ``last`` defaults to ``len(rho_k) - 2`` (a claim that reads ρ(k+1)); a
+    claim on ρ(k) alone passes ``len(rho_k) - 1``.
+    """
+    last = int(certificate.rho_k.size) - 2 if last is None else int(last)
     return st.one_of(st.sampled_from(critical_indices(certificate)), st.integers(0, last))
 
 
@@ -550,7 +555,7 @@ def admissible_states(
     if not isinstance(certificate, Certificate):
         raise InvalidParameterError(f"certificate must be a Certificate; got {type(certificate).__name__}.")
     lo, hi = _check_range("scale", (scale_min, scale_max))
-    return _admissible(certificate, _sample_index(certificate), lo, hi)  # the index strategy built once
+    return _admissible(certificate, sample_index(certificate), lo, hi)  # the index strategy built once
 
 
 # ------------------------------------------------------------ certificates

@@ -48,7 +48,7 @@ SHARED_FIXTURES = ("cluster", "small_paper_audit", "short_runs", "run_rest", "ru
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        used = [f for f in SHARED_FIXTURES if f in getattr(item, "fixturenames", ())]
-        if used and not item.get_closest_marker("xdist_group"):
+        uses = any(f in getattr(item, "fixturenames", ()) for f in SHARED_FIXTURES)
+        if uses and not item.get_closest_marker("xdist_group"):
             # one group per module (the fixtures are module-scoped): all of a module's users together
             item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}:shared-fixtures"))

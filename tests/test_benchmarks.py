@@ -201,16 +201,13 @@ def test_sweep_scaling_serial_smoke(sweep_bench, capsys):
         ("certificate", "serial", 2), ("closed-loop", "serial", 2)]
 
 
-def test_sweep_scaling_summary_is_per_round():
+def test_sweep_scaling_summary_is_per_round(sweep_bench):
     """Speed-ups are summarised over rounds by their median; each round's ratio is its own."""
-    spec = importlib.util.spec_from_file_location("sweep_scaling_summary", SWEEP_SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
     rows = [{"kind": "closed-loop", "engine": e, "speedup": sp, "overhead": 0.01, "cpu_overhead": 0.02,
              "points_per_s": pps} for e, sp, pps in
             [("serial", 1.0, 1.0), ("dask-2", 1.8, 1.8), ("serial", 1.0, 0.8), ("dask-2", 1.6, 1.28),
              ("serial", 1.0, 0.9), ("dask-2", 1.75, 1.575)]]
-    (ser, d2) = module.summary(rows)
+    (ser, d2) = sweep_bench.summary(rows)
     assert (ser["rounds"], ser["speedup_median"]) == (3, 1.0)
     assert (d2["speedup_median"], d2["speedup_min"], d2["speedup_max"]) == (1.75, 1.6, 1.8)
     assert d2["points_per_s_median"] == 1.575
